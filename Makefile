@@ -1,0 +1,68 @@
+# skyhold's entry points.
+#   make test    everything that needs only cargo and python3
+#   make ci      format, lint and contract checks, then `make test`
+#   make serve   run the server on 127.0.0.1:50051 (ARGS="--addr ..." to change)
+#
+# Everything shares one release build in target/: clippy, the Rust tests, the
+# binary the tests start and the server the Python tests start.
+
+CARGO ?= cargo
+ARGS ?=
+# buf comes from the npm registry, installed here (inside the gitignored target/).
+TOOLS := target/tools
+BUF_VERSION := 1.76.0
+BUF := $(TOOLS)/node_modules/.bin/buf
+
+.PHONY: all build test rust-test python-test ci fmt-check clippy buf-lint buf-breaking serve
+
+all: build
+
+build:
+	$(CARGO) build --release
+
+test: rust-test python-test
+
+rust-test:
+	$(CARGO) test --release --no-fail-fast
+
+python-test:
+	@if [ -f clients/python/Makefile ]; then \
+		$(MAKE) -C clients/python test; \
+	else \
+		echo "clients/python has no Makefile: Python client tests skipped"; \
+	fi
+
+ci: fmt-check buf-lint buf-breaking clippy test
+
+fmt-check:
+	$(CARGO) fmt --check
+
+clippy:
+	$(CARGO) clippy --release --all-targets -- -D warnings
+
+$(BUF):
+	mkdir -p $(TOOLS)
+	npm install --prefix $(TOOLS) --no-audit --no-fund --loglevel=error @bufbuild/buf@$(BUF_VERSION)
+	@touch $@
+
+buf-lint: $(BUF)
+	$(BUF) lint
+
+# Compares the contract with main. On main itself with proto/ unchanged
+# (CI runs on a clone of main), compares with main's previous commit; with
+# no earlier contract to compare with, says so and passes.
+buf-breaking: $(BUF)
+	@if ! git rev-parse -q --verify 'main^{commit}' >/dev/null; then \
+		echo "buf breaking: main has no commit yet, nothing to compare with"; \
+	elif [ "$$(git rev-parse HEAD)" != "$$(git rev-parse main)" ] || ! git diff --quiet HEAD -- proto; then \
+		echo "buf breaking --against main"; \
+		$(BUF) breaking --against '.git#branch=main'; \
+	elif base=$$(git rev-parse -q --verify 'main~1^{commit}') && git cat-file -e "$$base:proto/skyhold/v1" 2>/dev/null; then \
+		echo "buf breaking --against main~1 ($$base)"; \
+		$(BUF) breaking --against ".git#ref=$$base"; \
+	else \
+		echo "buf breaking: main's previous commit has no contract, nothing to compare with"; \
+	fi
+
+serve:
+	$(CARGO) run --release -- serve $(ARGS)

@@ -1,0 +1,109 @@
+//! The server's per-step message work apart from the controller: decoding a
+//! request and converting it to a `StepInput`, and converting a step record
+//! to a response and encoding it; one step and a batch of 1,000.
+//!
+//! `cargo bench --bench codec`
+
+use std::hint::black_box;
+
+use criterion::{BatchSize, Criterion, Throughput, criterion_group, criterion_main};
+use prost::Message;
+
+use skyhold::bench::workload::{BatchFeed, SessionFeed};
+use skyhold::control::{Controller, ControllerKind, StepInput, preset};
+use skyhold::proto::{
+    StepBatchRequest, StepBatchResponse, StepBatchResult, StepRequest, step_batch_result,
+};
+use skyhold::service::convert::step_response;
+use skyhold::session::StepRecord;
+
+const BATCH: usize = 1000;
+
+/// A real step record of a composite session a few steps in.
+fn record(feed: &mut SessionFeed) -> StepRecord {
+    let mut controller =
+        Controller::new(&preset(ControllerKind::Composite, "default").unwrap()).unwrap();
+    let mut output = None;
+    for _ in 0..10 {
+        let input = StepInput::try_from(&feed.next_step()).unwrap();
+        output = Some(controller.step(&input).unwrap());
+    }
+    StepRecord {
+        sequence: feed.sequence(),
+        step_index: feed.sequence(),
+        output: output.unwrap(),
+        compute_time_ns: 1234,
+    }
+}
+
+fn one_step(c: &mut Criterion) {
+    let mut feed = SessionFeed::new("bench-0-stream-0".into(), 0.001, 0);
+    let request = feed.next_step().encode_to_vec();
+    let record = record(&mut feed);
+    let response_len = step_response("bench-0-stream-0".into(), &record).encoded_len();
+    eprintln!(
+        "codec: StepRequest {} bytes, StepResponse {response_len} bytes on the wire",
+        request.len()
+    );
+    let mut group = c.benchmark_group("codec/step");
+    group.throughput(Throughput::Elements(1));
+    group.bench_function("decode_request", |b| {
+        b.iter(|| {
+            let req = StepRequest::decode(black_box(request.as_slice())).unwrap();
+            black_box(StepInput::try_from(&req).unwrap());
+            req
+        })
+    });
+    let mut buf = Vec::with_capacity(1024);
+    group.bench_function("encode_response", |b| {
+        b.iter(|| {
+            let response = step_response(
+                black_box("bench-0-stream-0").to_string(),
+                black_box(&record),
+            );
+            buf.clear();
+            response.encode(&mut buf).unwrap();
+            black_box(buf.len())
+        })
+    });
+    group.finish();
+}
+
+fn batch(c: &mut Criterion) {
+    let ids: Vec<String> = (0..BATCH).map(|i| format!("bench-0-batch-{i}")).collect();
+    let request = BatchFeed::new(SessionFeed::many(&ids, 0.001))
+        .next_batch()
+        .encode_to_vec();
+    let mut feed = SessionFeed::new("bench-0-batch-0".into(), 0.001, 0);
+    let record = record(&mut feed);
+    let mut group = c.benchmark_group("codec/batch_1000");
+    group.throughput(Throughput::Elements(BATCH as u64));
+    group.bench_function("decode_request", |b| {
+        b.iter(|| {
+            let req = StepBatchRequest::decode(black_box(request.as_slice())).unwrap();
+            for step in &req.steps {
+                black_box(StepInput::try_from(step).unwrap());
+            }
+            req
+        })
+    });
+    group.bench_function("encode_response", |b| {
+        b.iter_batched(
+            || ids.clone(),
+            |ids| {
+                let results = ids
+                    .into_iter()
+                    .map(|id| StepBatchResult {
+                        result: Some(step_batch_result::Result::Step(step_response(id, &record))),
+                    })
+                    .collect();
+                black_box(StepBatchResponse { results }.encode_to_vec())
+            },
+            BatchSize::SmallInput,
+        )
+    });
+    group.finish();
+}
+
+criterion_group!(benches, one_step, batch);
+criterion_main!(benches);

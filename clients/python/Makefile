@@ -1,0 +1,44 @@
+# The Python client's checks. Run from anywhere: `make -C clients/python test`.
+# Needs only python3 (with venv and pip) and, unless SKYHOLD_BIN names a
+# server binary, cargo to build the project's server.
+
+CLIENT := $(abspath $(dir $(lastword $(MAKEFILE_LIST))))
+REPO := $(abspath $(CLIENT)/../..)
+VENV ?= $(REPO)/.venv
+PYTHON := $(VENV)/bin/python
+PYTEST_ARGS ?=
+
+.PHONY: test venv deps stubs check-stubs unit compliance server
+
+test: deps check-stubs server
+	cd $(CLIENT) && $(PYTHON) -m pytest tests -ra $(PYTEST_ARGS)
+
+$(PYTHON):
+	python3 -m venv $(VENV)
+
+venv: $(PYTHON)
+
+# pip reinstalls a local directory every time, so the tests see the current source.
+deps: $(PYTHON)
+	$(PYTHON) -m pip install --quiet -r $(CLIENT)/requirements-dev.txt
+	@if [ -f $(CLIENT)/examples/requirements.txt ]; then \
+		$(PYTHON) -m pip install --quiet -r $(CLIENT)/examples/requirements.txt; fi
+	$(PYTHON) -m pip install --quiet $(CLIENT)
+
+# Regenerate the shipped stubs after a change in proto/.
+stubs: deps
+	$(PYTHON) $(CLIENT)/scripts/generate.py
+
+check-stubs: deps
+	$(PYTHON) $(CLIENT)/scripts/generate.py --check
+
+# The server the tests start (skipped when SKYHOLD_BIN or SKYHOLD_ADDRESS is set).
+server:
+	@if [ -z "$$SKYHOLD_BIN" ] && [ -z "$$SKYHOLD_ADDRESS" ]; then \
+		cd $(REPO) && cargo build --release; fi
+
+unit: deps
+	cd $(CLIENT) && $(PYTHON) -m pytest tests/unit -ra $(PYTEST_ARGS)
+
+compliance: deps server
+	cd $(CLIENT) && $(PYTHON) -m pytest tests/compliance -ra $(PYTEST_ARGS)

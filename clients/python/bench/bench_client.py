@@ -1,0 +1,254 @@
+"""Python client bench: steps per second from one Python stream, and
+session-steps per second in batches, against a real skyhold server.
+
+    .venv/bin/python clients/python/bench/bench_client.py --json target/bench/python.json
+
+Starts the repository's server with `skyhold.LocalServer` unless `--address`
+names one. Each mode is closed loop on one Python thread (lockstep: send, wait
+for the answer, send the next), as a simulator loop driving one vehicle or a
+formation would be:
+
+  stream        the client API: `Session.stream()` and `SessionStream.step`
+  raw-stream    the generated stub alone (`StepStream` fed from a queue), the
+                floor of grpcio in Python under the client API
+  aio-stream    the asyncio client: `AsyncSession.stream()` on grpc.aio
+  unary         the client API: `Session.step`
+  batch         `Client.step_batch` with --batch-size sessions per call
+  batch-stream  `Client.batch_stream().step_batch`, --batch-size sessions
+
+Requests are built per step (as a caller would) from a precomputed table of
+inputs, so the figures include the Python cost of building and reading
+messages but not of a simulator.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import math
+import os
+import platform
+import queue
+import sys
+import time
+from typing import Callable, Optional
+
+import grpc
+
+from skyhold import AsyncClient, Client, LocalServer
+from skyhold.v1 import control_service_pb2 as pb
+
+MODES = ("stream", "raw-stream", "aio-stream", "unary", "batch", "batch-stream")
+DT = 0.001
+TABLE = 1000
+
+
+def inputs(index: int) -> list[tuple]:
+    """(attitude, reference, gyro, airspeed) for TABLE steps of one session."""
+    rows = []
+    for k in range(TABLE):
+        t = (k + 1) * DT + 0.37 * index
+        ref = (0.2 * math.sin(0.5 * t), 0.1 * math.sin(0.3 * t), 0.05 * math.sin(0.2 * t))
+        w = 0.01 * math.sin(7.0 * t)
+        att = (ref[0] + w, ref[1] - 0.5 * w, ref[2] + 0.25 * w)
+        rate = 0.07 * math.cos(7.0 * t)
+        gyro = (0.1 * math.cos(0.5 * t) + rate, 0.03 * math.cos(0.3 * t) - rate, 0.5 * rate)
+        rows.append((att, ref, gyro, 22.0 + math.sin(0.1 * t)))
+    return rows
+
+
+def percentiles(samples_ns: list[int]) -> dict[str, float]:
+    ordered = sorted(samples_ns)
+    if not ordered:
+        return {"p50": 0.0, "p90": 0.0, "p99": 0.0, "p999": 0.0, "max": 0.0}
+
+    def at(q: float) -> float:
+        return ordered[min(len(ordered) - 1, int(q * len(ordered)))] / 1000.0
+
+    return {"p50": at(0.50), "p90": at(0.90), "p99": at(0.99), "p999": at(0.999), "max": ordered[-1] / 1000.0}
+
+
+def closed_loop(step: Callable[[int], int], warmup: float, duration: float) -> tuple[int, list[int], float, float]:
+    """Runs `step(k)` (returns the session-steps it did) back to back.
+    Returns (session-steps, per-call latencies ns, wall s, CPU s) of the measured part."""
+    k = 0
+    end_warmup = time.perf_counter() + warmup
+    while time.perf_counter() < end_warmup:
+        step(k)
+        k += 1
+    latencies: list[int] = []
+    steps = 0
+    cpu0, start = time.process_time(), time.perf_counter()
+    end = start + duration
+    now = start
+    while now < end:
+        t0 = time.perf_counter_ns()
+        steps += step(k)
+        latencies.append(time.perf_counter_ns() - t0)
+        k += 1
+        now = time.perf_counter()
+    return steps, latencies, now - start, time.process_time() - cpu0
+
+
+async def aio_closed_loop(address: str, warmup: float, duration: float) -> tuple[int, list[int], float, float]:
+    """`closed_loop` for the asyncio client's session stream."""
+    table = inputs(0)
+    async with AsyncClient(address, timeout=30.0) as client:
+        session = await client.create_session("composite")
+        try:
+            async with session.stream() as stream:
+                k = 0
+                end_warmup = time.perf_counter() + warmup
+                while time.perf_counter() < end_warmup:
+                    att, ref, gyro, airspeed = table[k % TABLE]
+                    await stream.step(DT, att, ref, gyro=gyro, airspeed=airspeed)
+                    k += 1
+                latencies: list[int] = []
+                cpu0, start = time.process_time(), time.perf_counter()
+                end = start + duration
+                now = start
+                while now < end:
+                    att, ref, gyro, airspeed = table[k % TABLE]
+                    t0 = time.perf_counter_ns()
+                    await stream.step(DT, att, ref, gyro=gyro, airspeed=airspeed)
+                    latencies.append(time.perf_counter_ns() - t0)
+                    k += 1
+                    now = time.perf_counter()
+                return len(latencies), latencies, now - start, time.process_time() - cpu0
+        finally:
+            await session.delete()
+
+
+def record(mode: str, sessions: int, steps: int, latencies: list[int], wall: float, cpu: float) -> dict:
+    return {
+        "mode": f"python-{mode}",
+        "sessions": sessions,
+        "batch_size": sessions,
+        "rate_hz": 0,
+        "duration_s": wall,
+        "throughput_steps_per_s": steps / wall,
+        "throughput_messages_per_s": len(latencies) / wall,
+        "steps": steps,
+        "messages": len(latencies),
+        "latency_us": percentiles(latencies),
+        "cpu": {"client_pct": 100.0 * cpu / wall},
+    }
+
+
+def run_mode(client: Client, mode: str, batch_size: int, warmup: float, duration: float) -> dict:
+    if mode == "aio-stream":
+        steps, latencies, wall, cpu = asyncio.run(aio_closed_loop(client.address, warmup, duration))
+        return record(mode, 1, steps, latencies, wall, cpu)
+    sessions = batch_size if mode.startswith("batch") else 1
+    created = [client.create_session("composite") for _ in range(sessions)]
+    tables = [inputs(i) for i in range(sessions)]
+    cleanup: list[Callable[[], None]] = []
+    try:
+        if mode == "stream":
+            stream = created[0].stream()
+            cleanup.append(stream.close)
+            table = tables[0]
+
+            def step(k: int) -> int:
+                att, ref, gyro, airspeed = table[k % TABLE]
+                stream.step(DT, att, ref, gyro=gyro, airspeed=airspeed)
+                return 1
+
+        elif mode == "raw-stream":
+            requests: queue.SimpleQueue = queue.SimpleQueue()
+            end_marker = object()
+            call = client.stub.StepStream(iter(requests.get, end_marker), metadata=client.metadata)
+            cleanup.append(lambda: (requests.put(end_marker), call.cancel()))
+            session, table = created[0], tables[0]
+
+            def step(k: int) -> int:
+                att, ref, gyro, airspeed = table[k % TABLE]
+                requests.put(pb.StepStreamRequest(step=session.request(DT, att, ref, gyro=gyro, airspeed=airspeed)))
+                response = next(call)
+                if response.WhichOneof("result") != "step":
+                    raise RuntimeError(f"step error: {response.error.message}")
+                return 1
+
+        elif mode == "unary":
+            session, table = created[0], tables[0]
+
+            def step(k: int) -> int:
+                att, ref, gyro, airspeed = table[k % TABLE]
+                session.step(DT, att, ref, gyro=gyro, airspeed=airspeed)
+                return 1
+
+        else:
+            batch_stream = client.batch_stream() if mode == "batch-stream" else None
+            if batch_stream is not None:
+                cleanup.append(batch_stream.close)
+            send = batch_stream.step_batch if batch_stream is not None else client.step_batch
+
+            def step(k: int) -> int:
+                requests = []
+                for session, table in zip(created, tables):
+                    att, ref, gyro, airspeed = table[k % TABLE]
+                    requests.append(session.request(DT, att, ref, gyro=gyro, airspeed=airspeed))
+                return len(send(requests))
+
+        steps, latencies, wall, cpu = closed_loop(step, warmup, duration)
+    finally:
+        for close in cleanup:
+            close()
+        for session in created:
+            session.delete()
+    return record(mode, sessions, steps, latencies, wall, cpu)
+
+
+def table(records: list[dict]) -> str:
+    lines = [f"{'mode':<20} {'sessions':>8} {'p50 us':>9} {'p99 us':>9} {'max us':>9} {'steps/s':>10} {'cli cpu':>7}"]
+    for r in records:
+        lat = r["latency_us"]
+        lines.append(
+            f"{r['mode']:<20} {r['sessions']:>8} {lat['p50']:>9.1f} {lat['p99']:>9.1f} {lat['max']:>9.1f} "
+            f"{r['throughput_steps_per_s']:>10.0f} {r['cpu']['client_pct']:>6.0f}%"
+        )
+    return "\n".join(lines)
+
+
+def main(argv: Optional[list[str]] = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--address", help="HOST:PORT of a running server (default: start one on loopback)")
+    parser.add_argument("--modes", default=",".join(MODES), help=f"comma-separated, of {', '.join(MODES)}")
+    parser.add_argument("--duration", type=float, default=5.0, help="measured seconds per mode")
+    parser.add_argument("--warmup", type=float, default=1.0, help="seconds before measuring")
+    parser.add_argument("--batch-size", type=int, default=1000, help="sessions per batch")
+    parser.add_argument("--json", help="write the records to this file")
+    args = parser.parse_args(argv)
+    modes = [m.strip() for m in args.modes.split(",") if m.strip()]
+    unknown = [m for m in modes if m not in MODES]
+    if unknown or not modes:
+        parser.error(f"--modes: unknown {unknown} (expected {', '.join(MODES)})")
+    if args.batch_size < 1 or args.duration <= 0 or args.warmup < 0:
+        parser.error("--batch-size must be >= 1, --duration > 0 and --warmup >= 0")
+
+    server = None if args.address else LocalServer().start()
+    address = args.address or server.address
+    records = []
+    try:
+        with Client(address, timeout=30.0) as client:
+            for mode in modes:
+                records.append(run_mode(client, mode, args.batch_size, args.warmup, args.duration))
+                print(f"python bench: {mode} done", file=sys.stderr)
+    finally:
+        if server is not None:
+            server.stop()
+    for record in records:
+        record["python"] = platform.python_version()
+        record["grpcio"] = grpc.__version__
+    print(table(records))
+    if args.json:
+        os.makedirs(os.path.dirname(os.path.abspath(args.json)), exist_ok=True)
+        with open(args.json, "w") as f:
+            json.dump(records, f, indent=2)
+            f.write("\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,283 @@
+"""The synchronous client: sessions, unary and batch stepping, safe retries."""
+
+from __future__ import annotations
+
+import threading
+from typing import Iterable, Iterator, Optional, Sequence
+
+import grpc
+
+from skyhold import convert
+from skyhold.channel import TlsLike, metadata, sync_channel
+from skyhold.convert import ConfigLike, Vector
+from skyhold.errors import AlreadyExists, NotFound, SkyholdError, from_rpc_error
+from skyhold.result import BatchResult, SessionInfo, StepResult, batch_results
+from skyhold.retry import NO_RETRY, RetryPolicy, call_with_retry
+from skyhold.stream import BatchStream, SessionStream, StepStream
+from skyhold.v1 import control_service_pb2 as pb
+from skyhold.v1 import control_service_pb2_grpc as pb_grpc
+
+class Client:
+    """A connection to a skyhold server.
+
+    Args:
+        address: "HOST:PORT" (or any gRPC target).
+        token: sent as `authorization: Bearer <token>` on every call.
+        tls: None for plaintext, True for the system roots, a
+            `grpc.ChannelCredentials` (e.g. `grpc.ssl_channel_credentials(...)`),
+            or the path of a PEM bundle of root certificates.
+        timeout: deadline of each unary call attempt, s.
+        retry: how UNAVAILABLE and DEADLINE_EXCEEDED are retried.
+        options: extra gRPC channel options.
+        channel: an existing channel to use instead (not closed by `close`).
+    """
+
+    def __init__(
+        self,
+        address: str,
+        *,
+        token: Optional[str] = None,
+        tls: TlsLike = None,
+        timeout: float = 5.0,
+        retry: RetryPolicy = RetryPolicy(),
+        options: Optional[Sequence[tuple[str, object]]] = None,
+        channel: Optional[grpc.Channel] = None,
+    ) -> None:
+        if not timeout > 0:
+            raise ValueError("timeout must be positive")
+        self.address = address
+        self.timeout = float(timeout)
+        self.retry = retry
+        self.metadata = metadata(token)
+        self._owns_channel = channel is None
+        self.channel = channel if channel is not None else sync_channel(address, tls, options)
+        self.stub = pb_grpc.ControlServiceStub(self.channel)
+
+    def close(self) -> None:
+        if self._owns_channel:
+            self.channel.close()
+
+    def __enter__(self) -> "Client":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __repr__(self) -> str:
+        return f"Client({self.address!r})"
+
+    def _unary(self, method, request, *, retry: Optional[RetryPolicy] = None, on_retry=None):
+        def attempt():
+            try:
+                return method(request, timeout=self.timeout, metadata=self.metadata)
+            except grpc.RpcError as error:
+                raise from_rpc_error(error) from None
+
+        return call_with_retry(retry or self.retry, attempt, on_retry=on_retry)
+
+    # Sessions ----------------------------------------------------------------
+
+    def create_session(
+        self,
+        kind: str = "composite",
+        *,
+        preset: str = "default",
+        session_id: Optional[str] = None,
+        config: ConfigLike = None,
+    ) -> "Session":
+        """Creates a session; use it as a context manager to delete it on exit.
+
+        `config` overrides the preset: a nested dict of proto field names
+        (`{"tracking": {"ke1": {"roll": 5.0}}}`) or a proto message. Only a
+        create with a `session_id` is retried (a server-chosen id could
+        create two sessions).
+        """
+        request = pb.CreateSessionRequest(
+            session_id=session_id or "",
+            kind=convert.kind_value(kind),
+            preset=preset or "",
+        )
+        message = convert.controller_config(kind, config)
+        if message is not None:
+            request.config.CopyFrom(message)
+        retried: list[SkyholdError] = []
+        try:
+            response = self._unary(
+                self.stub.CreateSession,
+                request,
+                retry=None if session_id else NO_RETRY,
+                on_retry=retried.append,
+            )
+        except AlreadyExists:
+            # The first attempt may have created it before its answer was lost.
+            if not retried:
+                raise
+            info = self._unary(self.stub.GetSession, pb.GetSessionRequest(session_id=request.session_id)).session
+            if info.step_count != 0 or info.kind != request.kind:
+                raise
+            return Session(self, SessionInfo.from_proto(info))
+        return Session(self, SessionInfo.from_proto(response.session))
+
+    def get_session(self, session_id: str) -> "Session":
+        """Attaches to an existing session; its steps continue after the
+        server's last accepted sequence number. Deleted on exit when used as
+        a context manager."""
+        return Session(self, self.session_info(session_id))
+
+    def session_info(self, session_id: str) -> SessionInfo:
+        response = self._unary(self.stub.GetSession, pb.GetSessionRequest(session_id=session_id))
+        return SessionInfo.from_proto(response.session)
+
+    def list_sessions(self, *, page_size: int = 100) -> Iterator[SessionInfo]:
+        """Every session on the server, in id order, fetched a page at a time."""
+        token = ""
+        while True:
+            response = self._unary(
+                self.stub.ListSessions, pb.ListSessionsRequest(page_size=page_size, page_token=token)
+            )
+            for info in response.sessions:
+                yield SessionInfo.from_proto(info)
+            token = response.next_page_token
+            if not token:
+                return
+
+    def reset_session(self, session_id: str) -> SessionInfo:
+        response = self._unary(self.stub.ResetSession, pb.ResetSessionRequest(session_id=session_id))
+        return SessionInfo.from_proto(response.session)
+
+    def delete_session(self, session_id: str) -> None:
+        retried: list[SkyholdError] = []
+        try:
+            self._unary(self.stub.DeleteSession, pb.DeleteSessionRequest(session_id=session_id), on_retry=retried.append)
+        except NotFound:
+            # A retried delete finds the session gone if the first attempt took.
+            if not retried:
+                raise
+
+    # Stepping ----------------------------------------------------------------
+
+    def send_step(self, request: pb.StepRequest) -> StepResult:
+        """Sends one prepared `StepRequest` (retried with its sequence number)."""
+        return StepResult.from_proto(self._unary(self.stub.Step, request))
+
+    def step_batch(self, requests: Iterable[pb.StepRequest], *, return_errors: bool = False) -> list[BatchResult]:
+        """Steps many sessions in one message; requests come from `Session.request`.
+
+        Returns one result per request, in order. A failed item raises its
+        typed exception (with `.index`) unless `return_errors`, which puts the
+        exception in its place instead; the other items have stepped either way.
+        """
+        request = pb.StepBatchRequest(steps=list(requests))
+        response = self._unary(self.stub.StepBatch, request)
+        return batch_results(response, len(request.steps), return_errors)
+
+    def stream(self, *, step_timeout: Optional[float] = None, stream_timeout: float = 3600.0) -> StepStream:
+        """A lockstep stream for steps of any sessions (`StepStream.step`)."""
+        return StepStream(self, step_timeout=step_timeout, stream_timeout=stream_timeout)
+
+    def batch_stream(self, *, step_timeout: Optional[float] = None, stream_timeout: float = 3600.0) -> BatchStream:
+        """A lockstep stream of batches (`BatchStream.step_batch`)."""
+        return BatchStream(self, step_timeout=step_timeout, stream_timeout=stream_timeout)
+
+
+class Session:
+    """One controller session on the server. Use it as a context manager to
+    delete it on exit. Sequence numbers are assigned here, one per request."""
+
+    def __init__(self, client: Client, info: SessionInfo) -> None:
+        self.client = client
+        self.info = info
+        self.session_id = info.session_id
+        self.kind = info.kind
+        self._lock = threading.Lock()
+        self._last_sequence = info.last_sequence
+
+    def __repr__(self) -> str:
+        return f"Session({self.session_id!r}, kind={self.kind!r})"
+
+    def __enter__(self) -> "Session":
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        try:
+            self.delete()
+        except NotFound:
+            pass
+        except SkyholdError:
+            if exc_type is None:
+                raise
+
+    @property
+    def next_sequence(self) -> int:
+        """The sequence number the next request will carry."""
+        return self._last_sequence + 1
+
+    def _follow(self, info: SessionInfo) -> SessionInfo:
+        self.info = info
+        with self._lock:
+            self._last_sequence = max(self._last_sequence, info.last_sequence)
+        return info
+
+    def get(self) -> SessionInfo:
+        """Fetches the session's current description."""
+        return self._follow(self.client.session_info(self.session_id))
+
+    def reset(self) -> SessionInfo:
+        """Back to the initial state with the same configuration; sequence
+        numbers keep increasing."""
+        return self._follow(self.client.reset_session(self.session_id))
+
+    def delete(self) -> None:
+        self.client.delete_session(self.session_id)
+
+    def request(
+        self,
+        dt: float,
+        attitude: Vector,
+        reference: Vector,
+        *,
+        gyro: Optional[Vector] = None,
+        airspeed: Optional[float] = None,
+        reference_rates: Optional[Vector] = None,
+    ) -> pb.StepRequest:
+        """A `StepRequest` carrying this session's next sequence number (for
+        `Client.step_batch` or to send yourself). Each call takes a new number."""
+        with self._lock:
+            self._last_sequence += 1
+            sequence = self._last_sequence
+        return convert.step_request(
+            self.session_id,
+            sequence,
+            dt,
+            attitude,
+            reference,
+            gyro=gyro,
+            airspeed=airspeed,
+            reference_rates=reference_rates,
+        )
+
+    def step(
+        self,
+        dt: float,
+        attitude: Vector,
+        reference: Vector,
+        *,
+        gyro: Optional[Vector] = None,
+        airspeed: Optional[float] = None,
+        reference_rates: Optional[Vector] = None,
+    ) -> StepResult:
+        """Steps once: `dt` in s, attitude and reference (roll, pitch, yaw) in
+        rad, gyro (p, q, r) in rad/s, airspeed in m/s, reference_rates in rad/s.
+        A retry after UNAVAILABLE or DEADLINE_EXCEEDED resends the same
+        sequence number, so the controller never steps twice."""
+        request = self.request(
+            dt, attitude, reference, gyro=gyro, airspeed=airspeed, reference_rates=reference_rates
+        )
+        return self.client.send_step(request)
+
+    def stream(self, *, step_timeout: Optional[float] = None, stream_timeout: float = 3600.0) -> SessionStream:
+        """A lockstep bidirectional stream bound to this session; use it as a
+        context manager. `step_timeout` (default: the client's timeout) bounds
+        each step's wait; `stream_timeout` is the stream's gRPC deadline (the
+        stream reopens transparently when it passes)."""
+        return SessionStream(self, step_timeout=step_timeout, stream_timeout=stream_timeout)

@@ -1,0 +1,207 @@
+"""Starts the project's own server on a free loopback port, for tests,
+examples and notebooks.
+
+    with LocalServer() as server, Client(server.address) as client:
+        ...
+
+The binary is `binary`, else `$SKYHOLD_BIN`, else `<repo>/target/release/skyhold`,
+built with `cargo build --release` in the repository when it is missing.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+from typing import Optional, Sequence
+
+import grpc
+
+LISTENING = re.compile(r"^skyhold listening on (?P<host>\S+):(?P<port>\d+)\s*$")
+
+_HEALTH_CHECK = "/grpc.health.v1.Health/Check"
+_SERVING = 1
+
+
+class ServerError(RuntimeError):
+    """The server could not be found, built or started."""
+
+
+def find_repo_root(start: Optional[Path] = None) -> Optional[Path]:
+    """The nearest ancestor holding the skyhold Cargo.toml: from `start`,
+    `$SKYHOLD_REPO`, the working directory, then this file's location."""
+    candidates: list[Path] = []
+    if start is not None:
+        candidates.append(Path(start))
+    if os.environ.get("SKYHOLD_REPO"):
+        candidates.append(Path(os.environ["SKYHOLD_REPO"]))
+    candidates += [Path.cwd(), Path(__file__).resolve().parent]
+    for candidate in candidates:
+        for directory in (candidate.resolve(), *candidate.resolve().parents):
+            manifest = directory / "Cargo.toml"
+            if manifest.is_file() and re.search(r'(?m)^name\s*=\s*"skyhold"', manifest.read_text(errors="replace")):
+                return directory
+    return None
+
+
+def find_binary(binary: Optional[os.PathLike | str] = None, *, repo_root: Optional[Path] = None, build: bool = True) -> Path:
+    """The server executable, building it with cargo when allowed and needed."""
+    if binary is not None:
+        path = Path(binary)
+    elif os.environ.get("SKYHOLD_BIN"):
+        path = Path(os.environ["SKYHOLD_BIN"])
+    else:
+        root = find_repo_root(repo_root)
+        if root is None:
+            raise ServerError("no skyhold binary: set SKYHOLD_BIN or run inside the skyhold repository")
+        path = root / "target" / "release" / "skyhold"
+        if not path.exists():
+            if not build:
+                raise ServerError(f"{path} does not exist; run `cargo build --release` in {root}")
+            print(f"building the skyhold server: cargo build --release in {root}", file=sys.stderr)
+            result = subprocess.run(["cargo", "build", "--release"], cwd=root)
+            if result.returncode != 0 or not path.exists():
+                raise ServerError(f"`cargo build --release` in {root} failed (exit {result.returncode})")
+    if not path.is_file() or not os.access(path, os.X_OK):
+        raise ServerError(f"{path} is not an executable file")
+    return path
+
+
+def wait_serving(address: str, timeout: float, *, service: str = "") -> None:
+    """Polls grpc.health.v1 Check until `service` is SERVING or `timeout` passes.
+
+    The messages are encoded by hand (HealthCheckRequest is field 1 = service,
+    HealthCheckResponse field 1 = status) so the client needs no health package.
+    """
+    request = b"\x0a" + bytes([len(service)]) + service.encode() if service else b""
+    deadline = time.monotonic() + timeout
+    last = "no answer"
+    with grpc.insecure_channel(address) as channel:
+        check = channel.unary_unary(_HEALTH_CHECK, request_serializer=None, response_deserializer=None)
+        while time.monotonic() < deadline:
+            try:
+                response = check(request, timeout=min(1.0, max(0.05, deadline - time.monotonic())))
+                status = response[1] if len(response) >= 2 and response[0] == 0x08 else 0
+                if status == _SERVING:
+                    return
+                last = f"health status {status}"
+            except grpc.RpcError as error:
+                last = f"{error.code().name}: {error.details()}"
+            time.sleep(0.05)
+    raise ServerError(f"{address} not SERVING within {timeout} s ({last})")
+
+
+class LocalServer:
+    """The project's server on 127.0.0.1 and a free port, stopped (SIGTERM)
+    on exit. `address` is "127.0.0.1:PORT" once started; the server's logs
+    go to `log_path`.
+
+    Args:
+        binary: the executable (default: `$SKYHOLD_BIN`, else the repository's
+            target/release/skyhold, built when missing).
+        args: extra arguments after `serve --addr 127.0.0.1:0`.
+        startup_timeout: seconds to wait for the listening line and SERVING.
+        repo_root: where to look for the repository.
+        env: environment of the server (default: this process's).
+    """
+
+    def __init__(
+        self,
+        binary: Optional[os.PathLike | str] = None,
+        *,
+        args: Sequence[str] = (),
+        startup_timeout: float = 30.0,
+        repo_root: Optional[Path] = None,
+        env: Optional[dict[str, str]] = None,
+        build: bool = True,
+    ) -> None:
+        self.binary = find_binary(binary, repo_root=repo_root, build=build)
+        self.args = list(args)
+        self.startup_timeout = startup_timeout
+        self.env = env
+        self.process: Optional[subprocess.Popen] = None
+        self.address: Optional[str] = None
+        self.port: Optional[int] = None
+        self._log = tempfile.NamedTemporaryFile(prefix="skyhold-server-", suffix=".log", delete=False)
+        self.log_path = Path(self._log.name)
+
+    def __enter__(self) -> "LocalServer":
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    def __repr__(self) -> str:
+        return f"LocalServer({self.address or 'not started'})"
+
+    def log_tail(self, lines: int = 40) -> str:
+        try:
+            return "\n".join(self.log_path.read_text(errors="replace").splitlines()[-lines:])
+        except OSError:
+            return ""
+
+    def start(self) -> "LocalServer":
+        if self.process is not None:
+            return self
+        command = [str(self.binary), "serve", "--addr", "127.0.0.1:0", *self.args]
+        self.process = subprocess.Popen(
+            command,
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.PIPE,
+            stderr=self._log,
+            env=self.env,
+            text=True,
+        )
+        found = threading.Event()
+        lines: list[str] = []
+
+        def read_stdout() -> None:
+            # Keep draining after the listening line so the server never blocks on a full pipe.
+            assert self.process is not None and self.process.stdout is not None
+            for line in self.process.stdout:
+                if self.address is None:
+                    lines.append(line.rstrip("\n"))
+                    match = LISTENING.match(line)
+                    if match:
+                        self.port = int(match["port"])
+                        self.address = f"{match['host']}:{self.port}"
+                        found.set()
+            found.set()
+
+        threading.Thread(target=read_stdout, name="skyhold-server-stdout", daemon=True).start()
+        started = time.monotonic()
+        found.wait(self.startup_timeout)
+        if self.address is None:
+            code = self.process.poll()
+            self.stop()
+            state = f"exited with {code}" if code is not None else f"printed no listening line in {self.startup_timeout} s"
+            raise ServerError(
+                f"`{' '.join(command)}` {state}; stdout: {lines[-5:]}\nstderr tail:\n{self.log_tail()}"
+            )
+        try:
+            wait_serving(self.address, max(1.0, self.startup_timeout - (time.monotonic() - started)))
+        except ServerError as error:
+            self.stop()
+            raise ServerError(f"{error}\nstderr tail:\n{self.log_tail()}") from None
+        return self
+
+    def stop(self, timeout: float = 10.0) -> Optional[int]:
+        """Sends SIGTERM, waits up to `timeout` (then SIGKILL); returns the exit code."""
+        process, self.process = self.process, None
+        if process is None:
+            return None
+        if process.poll() is None:
+            process.send_signal(signal.SIGTERM)
+            try:
+                process.wait(timeout)
+            except subprocess.TimeoutExpired:
+                process.kill()
+                process.wait()
+        self._log.close()
+        return process.returncode

@@ -1,0 +1,244 @@
+"""Lockstep bidirectional streams: one request out, its response back, in order.
+
+A stream that fails with UNAVAILABLE or DEADLINE_EXCEEDED (or whose step waits
+longer than `step_timeout`) is reopened and the pending request resent with
+its sequence number unchanged, so the server answers it from its cache if it
+had already stepped. Retries follow the client's `RetryPolicy`.
+"""
+
+from __future__ import annotations
+
+import queue
+import threading
+import time
+from typing import TYPE_CHECKING, Any, Callable, Iterable, Optional
+
+import grpc
+
+from skyhold.convert import Vector
+from skyhold.errors import Cancelled, DeadlineExceeded, SkyholdError, Unavailable, from_rpc_error, from_step_error
+from skyhold.result import BatchResult, StepResult, batch_results
+from skyhold.retry import call_with_retry
+from skyhold.v1 import control_service_pb2 as pb
+
+if TYPE_CHECKING:
+    from skyhold.client import Client, Session
+
+_END = object()
+
+
+class _Lockstep:
+    """One bidirectional call driven in lockstep, reopened on transient failure."""
+
+    def __init__(self, client: "Client", method: Callable[..., Any], step_timeout: Optional[float], stream_timeout: float) -> None:
+        self._client = client
+        self._method = method
+        self.step_timeout = float(step_timeout if step_timeout is not None else client.timeout)
+        if not self.step_timeout > 0 or not stream_timeout > 0:
+            raise ValueError("step_timeout and stream_timeout must be positive")
+        self._stream_timeout = float(stream_timeout)
+        self._call: Any = None
+        self._requests: Optional[queue.SimpleQueue] = None
+        self._waiting_since: Optional[float] = None
+        # The call the watchdog cancelled, so that its failure reads as a timeout
+        # even when the cancel lands just after an answer.
+        self._timed_out_call: Any = None
+        self._closed = threading.Event()
+        self._exchange_lock = threading.Lock()
+        self._watchdog: Optional[threading.Thread] = None
+        self.reconnects = 0
+
+    def _open(self) -> None:
+        self._requests = queue.SimpleQueue()
+        self._call = self._method(
+            iter(self._requests.get, _END), timeout=self._stream_timeout, metadata=self._client.metadata
+        )
+        if self._watchdog is None:
+            self._watchdog = threading.Thread(target=self._watch, name="skyhold-stream-watchdog", daemon=True)
+            self._watchdog.start()
+
+    def _watch(self) -> None:
+        # One cheap thread per stream rather than a timer per step: a step
+        # that waits too long gets its call cancelled, and is then retried.
+        interval = min(0.1, self.step_timeout / 4)
+        while not self._closed.wait(interval):
+            started = self._waiting_since
+            call = self._call
+            if started is not None and call is not None and time.monotonic() - started > self.step_timeout:
+                self._timed_out_call = call
+                call.cancel()
+
+    def _drop(self) -> None:
+        if self._requests is not None:
+            self._requests.put(_END)  # frees the thread gRPC uses to read requests
+        if self._call is not None:
+            self._call.cancel()
+        self._call = None
+        self._requests = None
+
+    def exchange(self, message: Any) -> Any:
+        with self._exchange_lock:
+            if self._closed.is_set():
+                raise ValueError("the stream is closed")
+            first = [True]
+
+            def attempt() -> Any:
+                if not first[0]:
+                    self.reconnects += 1
+                first[0] = False
+                if self._call is None:
+                    self._open()
+                assert self._requests is not None
+                call = self._call
+                self._waiting_since = time.monotonic()
+                self._requests.put(message)
+                try:
+                    return next(call)
+                except StopIteration:
+                    self._drop()
+                    raise Unavailable("the server ended the stream") from None
+                except grpc.RpcError as error:
+                    timed_out = self._timed_out_call is call
+                    self._drop()
+                    if timed_out:
+                        raise DeadlineExceeded(f"no answer within step_timeout={self.step_timeout} s") from None
+                    if self._closed.is_set():
+                        raise Cancelled("the stream was closed") from None
+                    raise from_rpc_error(error) from None
+                finally:
+                    self._waiting_since = None
+
+            return call_with_retry(self._client.retry, attempt)
+
+    def close(self) -> None:
+        """Half-closes the stream and waits (up to step_timeout) for the server to end it."""
+        if self._closed.is_set():
+            return
+        with self._exchange_lock:
+            self._closed.set()
+            call, requests = self._call, self._requests
+            self._call, self._requests = None, None
+            if call is None:
+                return
+            done = threading.Event()
+            call.add_done_callback(lambda _: done.set())
+            assert requests is not None
+            requests.put(_END)
+            if not done.wait(self.step_timeout):
+                call.cancel()
+
+
+def _result(request: pb.StepRequest, response: pb.StepStreamResponse) -> StepResult:
+    which = response.WhichOneof("result")
+    if which == "error":
+        raise from_step_error(response.error)
+    if which != "step":
+        raise SkyholdError("the server answered an empty stream response", code=grpc.StatusCode.INTERNAL)
+    step = response.step
+    if step.session_id != request.session_id or step.sequence != request.sequence:
+        raise SkyholdError(
+            f"out of order: sent {request.session_id}#{request.sequence}, got {step.session_id}#{step.sequence}",
+            code=grpc.StatusCode.INTERNAL,
+        )
+    return StepResult.from_proto(step)
+
+
+class StepStream:
+    """A lockstep `StepStream` that may carry steps of any sessions."""
+
+    def __init__(self, client: "Client", *, step_timeout: Optional[float] = None, stream_timeout: float = 3600.0) -> None:
+        self._lockstep = _Lockstep(client, client.stub.StepStream, step_timeout, stream_timeout)
+
+    def __enter__(self) -> "StepStream":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    @property
+    def reconnects(self) -> int:
+        """How many times a step was resent on a reopened stream."""
+        return self._lockstep.reconnects
+
+    def send(self, request: pb.StepRequest) -> StepResult:
+        """Sends one prepared request (see `Session.request`) and waits for its answer."""
+        return _result(request, self._lockstep.exchange(pb.StepStreamRequest(step=request)))
+
+    def step(
+        self,
+        session: "Session",
+        dt: float,
+        attitude: Vector,
+        reference: Vector,
+        *,
+        gyro: Optional[Vector] = None,
+        airspeed: Optional[float] = None,
+        reference_rates: Optional[Vector] = None,
+    ) -> StepResult:
+        """Steps `session` once over this stream (arguments as `Session.step`)."""
+        request = session.request(dt, attitude, reference, gyro=gyro, airspeed=airspeed, reference_rates=reference_rates)
+        return self.send(request)
+
+    def close(self) -> None:
+        self._lockstep.close()
+
+
+class SessionStream:
+    """A lockstep stream bound to one session, with `Session.step`'s signature."""
+
+    def __init__(self, session: "Session", *, step_timeout: Optional[float] = None, stream_timeout: float = 3600.0) -> None:
+        self.session = session
+        self._stream = StepStream(session.client, step_timeout=step_timeout, stream_timeout=stream_timeout)
+
+    def __enter__(self) -> "SessionStream":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    @property
+    def reconnects(self) -> int:
+        return self._stream.reconnects
+
+    def send(self, request: pb.StepRequest) -> StepResult:
+        return self._stream.send(request)
+
+    def step(
+        self,
+        dt: float,
+        attitude: Vector,
+        reference: Vector,
+        *,
+        gyro: Optional[Vector] = None,
+        airspeed: Optional[float] = None,
+        reference_rates: Optional[Vector] = None,
+    ) -> StepResult:
+        """Steps once; same arguments, result and errors as `Session.step`."""
+        return self._stream.step(
+            self.session, dt, attitude, reference, gyro=gyro, airspeed=airspeed, reference_rates=reference_rates
+        )
+
+    def close(self) -> None:
+        self._stream.close()
+
+
+class BatchStream:
+    """A lockstep `StepBatchStream`: one batch out, its results back."""
+
+    def __init__(self, client: "Client", *, step_timeout: Optional[float] = None, stream_timeout: float = 3600.0) -> None:
+        self._lockstep = _Lockstep(client, client.stub.StepBatchStream, step_timeout, stream_timeout)
+
+    def __enter__(self) -> "BatchStream":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def step_batch(self, requests: Iterable[pb.StepRequest], *, return_errors: bool = False) -> list[BatchResult]:
+        """As `Client.step_batch`, over this stream."""
+        batch = pb.StepBatchRequest(steps=list(requests))
+        response = self._lockstep.exchange(pb.StepBatchStreamRequest(batch=batch))
+        return batch_results(response.batch, len(batch.steps), return_errors)
+
+    def close(self) -> None:
+        self._lockstep.close()

@@ -1,0 +1,115 @@
+"""The attitude loop closed around JSBSim's c172x and minisgs through a real
+server: 30 s in moderate turbulence (MIL-spec severity 4), a 20 deg roll step
+and a 5 deg pitch step, the attitude sensor drifting by (3, -2, 4) deg and
+clipped at roll +-22, pitch +-20 deg, gyro rates passed through.
+
+The bounds were measured with (see docs/closed_loops.md for the tables):
+
+    python clients/python/examples/jsbsim_loop.py --aircraft c172x --compare \
+        --turbulence 4 --seed 1 --fault --clip --json c172x.json
+    python clients/python/examples/jsbsim_loop.py --aircraft minisgs --airspeed 30 --compare \
+        --turbulence 4 --seed 1 --fault --clip --json minisgs.json
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("jsbsim")
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "examples"))
+
+import closed_loop as cl  # noqa: E402
+import jsbsim_loop  # noqa: E402
+
+SCENARIO = ["--duration", "30", "--turbulence", "4", "--seed", "1", "--roll-step", "20", "--pitch-step", "5",
+            "--fault", "--clip"]
+# The glider flies at 30 kt: at its default (C_L = 0.4) speed of 8 m/s the
+# turbulence's sigma of 3-4 m/s is half its airspeed.
+AIRCRAFT = {"c172x": [], "minisgs": ["--airspeed", "30"]}
+
+# Composite controller, seed 1: measured RMS tracking error (roll, pitch, yaw)
+# c172x 0.09, 0.08, 0.07 deg; minisgs 0.19, 0.06, 0.21 deg. The bounds leave
+# ~3x (0.5 deg floor) for platform differences. See docs/closed_loops.md.
+COMPOSITE_RMS_BOUND_DEG = {
+    "c172x": (0.5, 0.5, 0.5),
+    "minisgs": (1.0, 0.5, 1.0),
+}
+# Bounded attitude: the 20 deg bank plus turbulence stays well inside this.
+ATTITUDE_BOUND_DEG = {"roll": 45.0, "pitch": 35.0}
+
+
+@pytest.fixture(scope="module", params=list(AIRCRAFT))
+def flights(request: pytest.FixtureRequest, client) -> tuple[str, dict]:
+    name = request.param
+    args = jsbsim_loop.parser().parse_args(["--aircraft", name, *AIRCRAFT[name], *SCENARIO])
+    scenario = cl.scenario_from_args(args)
+    template = jsbsim_loop.Template(args, scenario)
+    runs = {}
+    for kind in ("composite", "cascade"):
+        trace = cl.fly(client, kind, template, scenario)
+        runs[kind] = (trace, cl.metrics(trace, scenario), scenario)
+    return name, runs
+
+
+@pytest.mark.parametrize("name, method", [("c172x", "jsbsim full trim"), ("minisgs", "newton fallback")])
+def test_trim_holds_and_the_probe_finds_travel_around_it(name, method):
+    plant = jsbsim_loop.JSBSimAircraft(name, airspeed_kts=30.0 if name == "minisgs" else None)
+    assert plant.trim_method.startswith(method)
+    start = plant.truth()
+    for _ in range(int(round(5.0 / plant.sim_dt))):  # 5 s open loop at trim
+        plant.fdm.run()
+    drift = np.degrees(np.abs(cl.wrap(plant.truth().attitude - start.attitude)))
+    assert drift.max() < 0.1, f"{name}: {drift} deg in 5 s"
+    for axis, (lo, hi) in zip(plant.surfaces.axes, plant.surfaces.limits):
+        assert lo < 0 < hi and np.all(np.diff(axis.controller_table()[0]) > 0), axis
+    # The trim uses part of the elevator's travel, so what is left is uneven.
+    lo, hi = plant.surfaces.limits[1]
+    assert abs(abs(lo) - hi) > 0.05
+    assert np.sign(np.diag(plant.effectiveness)).tolist() == cl.CONVENTION.tolist()
+
+
+def test_composite_stays_controlled(flights):
+    name, runs = flights
+    trace, m, scenario = runs["composite"]
+    assert not m["lost_control"], f"{name}: {m['lost_reason']}"
+    assert m["steps"] == scenario.steps
+    for key in ("truth", "rates", "command", "estimate"):
+        assert np.all(np.isfinite(trace.arrays(key))), f"{name}: non-finite {key}"
+    attitude = np.degrees(np.abs(trace.arrays("truth")))
+    assert attitude[:, 0].max() < ATTITUDE_BOUND_DEG["roll"]
+    assert attitude[:, 1].max() < ATTITUDE_BOUND_DEG["pitch"]
+
+
+def test_surfaces_stay_within_their_probed_limits(flights):
+    name, runs = flights
+    for kind, (trace, m, _) in runs.items():
+        commands = trace.arrays("command")
+        for j, (lo, hi) in enumerate(trace.limits):
+            assert lo < 0 < hi, f"{name}: {cl.SURFACES[j]} limits {lo, hi} do not bracket trim"
+            assert commands[:, j].min() >= lo - 1e-9 and commands[:, j].max() <= hi + 1e-9, (
+                f"{name} {kind}: {cl.SURFACES[j]} outside [{lo}, {hi}]")
+
+
+def test_composite_tracks_within_the_measured_bound(flights):
+    name, runs = flights
+    rms = runs["composite"][1]["rms_tracking_error_deg"]
+    for axis, bound in zip(cl.AXES, COMPOSITE_RMS_BOUND_DEG[name]):
+        assert rms[axis] <= bound, f"{name}: composite RMS {axis} error {rms[axis]:.3f} deg > {bound} deg"
+
+
+def test_composite_is_no_worse_than_the_cascade(flights):
+    name, runs = flights
+
+    def total(m: dict) -> float:
+        return float(np.sqrt(sum(v**2 for v in m["rms_tracking_error_deg"].values())))
+
+    composite, cascade = runs["composite"][1], runs["cascade"][1]
+    assert not composite["lost_control"]
+    if cascade["lost_control"]:
+        return  # a shorter run's RMS is not comparable; flying beats losing it
+    assert total(composite) <= total(cascade), (
+        f"{name}: composite RMS {composite['rms_tracking_error_deg']} vs cascade {cascade['rms_tracking_error_deg']}")

@@ -1,0 +1,153 @@
+//! The transport floor: an `EchoService` that answers every step with a
+//! canned `StepResponse` of the size the control service answers, with no
+//! control work. The template is a real response taken from the control
+//! server in the same run, so the bytes on the wire match.
+
+use std::pin::Pin;
+use std::sync::Arc;
+
+use futures_util::{Stream, StreamExt};
+use tonic::{Request, Response, Status, Streaming};
+
+use crate::proto::bench::v1::echo_service_server::EchoService;
+use crate::proto::bench::v1::{
+    EchoBatchRequest, EchoBatchResponse, EchoBatchStreamRequest, EchoBatchStreamResponse,
+    EchoRequest, EchoResponse, EchoStreamRequest, EchoStreamResponse,
+};
+use crate::proto::{
+    StepBatchRequest, StepBatchResponse, StepBatchResult, StepBatchStreamResponse, StepRequest,
+    StepResponse, StepStreamResponse, step_batch_result, step_stream_response,
+};
+
+/// Answers each step with `template`, renamed to the step's session and sequence.
+#[derive(Debug, Clone)]
+pub struct Echo {
+    template: Arc<StepResponse>,
+}
+
+impl Echo {
+    pub fn new(template: StepResponse) -> Self {
+        Self {
+            template: Arc::new(template),
+        }
+    }
+
+    /// The canned answer to one step: the same work a real answer needs apart
+    /// from the controller (one owned session id, one message built).
+    pub fn answer(&self, step: &StepRequest) -> StepResponse {
+        let mut response = (*self.template).clone();
+        response.session_id.clone_from(&step.session_id);
+        response.sequence = step.sequence;
+        response.step_index = step.sequence;
+        response
+    }
+
+    fn answer_batch(&self, batch: &StepBatchRequest) -> StepBatchResponse {
+        StepBatchResponse {
+            results: batch
+                .steps
+                .iter()
+                .map(|step| StepBatchResult {
+                    result: Some(step_batch_result::Result::Step(self.answer(step))),
+                })
+                .collect(),
+        }
+    }
+}
+
+fn missing(field: &str) -> Status {
+    Status::invalid_argument(format!("{field}: required"))
+}
+
+type Responses<T> = Pin<Box<dyn Stream<Item = Result<T, Status>> + Send + 'static>>;
+
+#[tonic::async_trait]
+impl EchoService for Echo {
+    async fn echo(&self, request: Request<EchoRequest>) -> Result<Response<EchoResponse>, Status> {
+        let step = request.into_inner().step.ok_or_else(|| missing("step"))?;
+        Ok(Response::new(EchoResponse {
+            step: Some(self.answer(&step)),
+        }))
+    }
+
+    type EchoStreamStream = Responses<EchoStreamResponse>;
+
+    /// Answers in the stream's own task (no extra hop), the cheapest a
+    /// lockstep stream can be served.
+    async fn echo_stream(
+        &self,
+        request: Request<Streaming<EchoStreamRequest>>,
+    ) -> Result<Response<Self::EchoStreamStream>, Status> {
+        let echo = self.clone();
+        let responses = request.into_inner().map(move |item| {
+            let step = item?
+                .step
+                .and_then(|s| s.step)
+                .ok_or_else(|| missing("step.step"))?;
+            let answer = step_stream_response::Result::Step(echo.answer(&step));
+            Ok(EchoStreamResponse {
+                step: Some(StepStreamResponse {
+                    result: Some(answer),
+                }),
+            })
+        });
+        Ok(Response::new(Box::pin(responses)))
+    }
+
+    async fn echo_batch(
+        &self,
+        request: Request<EchoBatchRequest>,
+    ) -> Result<Response<EchoBatchResponse>, Status> {
+        let batch = request.into_inner().batch.ok_or_else(|| missing("batch"))?;
+        Ok(Response::new(EchoBatchResponse {
+            batch: Some(self.answer_batch(&batch)),
+        }))
+    }
+
+    type EchoBatchStreamStream = Responses<EchoBatchStreamResponse>;
+
+    async fn echo_batch_stream(
+        &self,
+        request: Request<Streaming<EchoBatchStreamRequest>>,
+    ) -> Result<Response<Self::EchoBatchStreamStream>, Status> {
+        let echo = self.clone();
+        let responses = request.into_inner().map(move |item| {
+            let batch = item?
+                .batch
+                .and_then(|b| b.batch)
+                .ok_or_else(|| missing("batch.batch"))?;
+            let answer = StepBatchStreamResponse {
+                batch: Some(echo.answer_batch(&batch)),
+            };
+            Ok(EchoBatchStreamResponse {
+                batch: Some(answer),
+            })
+        });
+        Ok(Response::new(Box::pin(responses)))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::bench::workload::SessionFeed;
+    use prost::Message;
+
+    #[test]
+    fn the_answer_has_the_template_size_for_the_same_session_id() {
+        let mut feed = SessionFeed::new("bench-0".into(), 0.001, 0);
+        let step = feed.next_step();
+        let template = StepResponse {
+            session_id: "bench-9".into(),
+            sequence: 7,
+            step_index: 7,
+            compute_time_ns: 1234,
+            fault_observable: true,
+            ..Default::default()
+        };
+        let answer = Echo::new(template.clone()).answer(&step);
+        assert_eq!(answer.session_id, "bench-0");
+        assert_eq!((answer.sequence, answer.step_index), (1, 1));
+        assert_eq!(answer.encoded_len(), template.encoded_len());
+    }
+}

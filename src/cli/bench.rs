@@ -1,0 +1,133 @@
+//! `skyhold bench`: load-test the control service over real gRPC on loopback
+//! against the echo floor measured in the same run (see docs/benchmarks.md).
+
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Duration;
+
+use super::CliResult;
+use crate::bench::BenchConfig;
+use crate::bench::mode::parse_modes;
+use crate::bench::report::table;
+use crate::proto::ControllerKind;
+
+#[derive(clap::Args, Debug)]
+pub struct BenchArgs {
+    /// Runs to do, comma-separated, one after another: unary, stream, batch,
+    /// echo (the echo twin of each of those, run just before it),
+    /// echo-unary, echo-stream, echo-batch, memory.
+    #[arg(long, default_value = "echo,stream")]
+    pub mode: String,
+    /// Sessions per run [default: 1; batch: --batch-size; memory: 100000].
+    #[arg(long)]
+    pub sessions: Option<usize>,
+    /// Streams the stream mode spreads its sessions over [default: one per session].
+    #[arg(long)]
+    pub streams: Option<usize>,
+    /// HTTP/2 connections the streams, calls and batches are spread over.
+    #[arg(long, default_value_t = 1)]
+    pub connections: usize,
+    /// Steps per second per session (open loop); 0 runs closed loop, as fast as it goes.
+    #[arg(long, default_value_t = 0.0)]
+    pub rate: f64,
+    /// Measured seconds per run.
+    #[arg(long, default_value_t = 5.0)]
+    pub duration: f64,
+    /// Seconds of load before measuring starts.
+    #[arg(long, default_value_t = 1.0)]
+    pub warmup: f64,
+    /// Controller of the sessions: composite, backstepping or cascade.
+    #[arg(long, default_value = "composite")]
+    pub controller: String,
+    /// Preset the sessions start from.
+    #[arg(long, default_value = "default")]
+    pub preset: String,
+    /// Sessions per batch message in the batch mode.
+    #[arg(long, default_value_t = 1000)]
+    pub batch_size: usize,
+    /// Target an external control server instead of starting one in-process
+    /// (echo and memory modes still need the in-process servers).
+    #[arg(long)]
+    pub address: Option<SocketAddr>,
+    /// Worker threads of the in-process servers.
+    #[arg(long, default_value_t = 1)]
+    pub server_threads: usize,
+    /// Worker threads of the load generator.
+    #[arg(long, default_value_t = 1)]
+    pub client_threads: usize,
+    /// Also write the records as JSON to this file.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+}
+
+fn controller_kind(name: &str) -> Result<ControllerKind, String> {
+    match name {
+        "composite" => Ok(ControllerKind::Composite),
+        "backstepping" => Ok(ControllerKind::Backstepping),
+        "cascade" => Ok(ControllerKind::Cascade),
+        other => Err(format!(
+            "--controller: unknown kind {other:?} (expected composite, backstepping or cascade)"
+        )),
+    }
+}
+
+fn seconds(flag: &str, value: f64) -> Result<Duration, String> {
+    Duration::try_from_secs_f64(value)
+        .map_err(|_| format!("{flag}: must be a non-negative number of seconds"))
+}
+
+impl BenchArgs {
+    fn config(&self) -> Result<BenchConfig, String> {
+        if !(self.rate >= 0.0 && self.rate.is_finite()) {
+            return Err("--rate: must be 0 (closed loop) or a positive rate in Hz".into());
+        }
+        for (flag, value) in [
+            ("--sessions", self.sessions),
+            ("--streams", self.streams),
+            ("--connections", Some(self.connections)),
+            ("--batch-size", Some(self.batch_size)),
+            ("--server-threads", Some(self.server_threads)),
+            ("--client-threads", Some(self.client_threads)),
+        ] {
+            if value == Some(0) {
+                return Err(format!("{flag}: must be at least 1"));
+            }
+        }
+        let duration = seconds("--duration", self.duration)?;
+        if duration.is_zero() {
+            return Err("--duration: must be positive".into());
+        }
+        Ok(BenchConfig {
+            modes: parse_modes(&self.mode)?,
+            sessions: self.sessions,
+            streams: self.streams,
+            connections: self.connections,
+            rate_hz: self.rate,
+            duration,
+            warmup: seconds("--warmup", self.warmup)?,
+            controller: controller_kind(&self.controller)?,
+            preset: self.preset.clone(),
+            batch_size: self.batch_size,
+            address: self.address,
+            server_threads: self.server_threads,
+            client_threads: self.client_threads,
+        })
+    }
+}
+
+pub fn run(args: BenchArgs) -> CliResult {
+    let config = args.config()?;
+    let records = crate::bench::run(&config).map_err(|e| -> Box<dyn std::error::Error> { e })?;
+    print!("{}", table(&records));
+    if let Some(path) = &args.json {
+        std::fs::write(path, serde_json::to_string_pretty(&records)? + "\n")
+            .map_err(|e| format!("--json {}: {e}", path.display()))?;
+    }
+    let failed = records.iter().any(|r| r.errors > 0);
+    Ok(if failed {
+        ExitCode::FAILURE
+    } else {
+        ExitCode::SUCCESS
+    })
+}

@@ -1,0 +1,68 @@
+//! RBFNN state observer (Luenberger form), driven by the applied input sat(u).
+//!
+//!     y_c   = y - s_hat
+//!     ytil  = wrap(y_c - x1_hat) on channels in range; on a clipped channel
+//!             only its one-sided part (max(ytil, 0) at the upper bound,
+//!             min(ytil, 0) at the lower): the bound says the truth is beyond it
+//!     x1_hat' = A1 W1^T phi + g1(x1_hat) x2_hat + d1_hat + C1 ytil
+//!     x2_hat' = A2 W2^T phi + G_hat sat(u) + d2_hat + C2 ytil + L (w - x2_hat)
+//!
+//! (the L term only when a gyro sample w is given). Driving the observer by
+//! u instead of sat(u) would pass the windup through the estimates. The
+//! injections C1 ytil and L (w - x2_hat) are discretised exactly, so they stay
+//! stable for any dt; the model terms are held over the step (Euler).
+
+use nalgebra::{Matrix3, Vector3};
+use serde::{Deserialize, Serialize};
+
+use super::angles::wrap_angle;
+use super::config::{Axes, StateObserverConfig};
+
+pub fn axes(a: &Axes) -> Vector3<f64> {
+    Vector3::new(a.roll, a.pitch, a.yaw)
+}
+
+fn exact_gain(k: &Vector3<f64>, dt: f64) -> Vector3<f64> {
+    k.map(|k| 1.0 - (-k * dt).exp())
+}
+
+/// Model terms acting over one observer step.
+pub struct ObserverDrive<'a> {
+    pub g1: &'a Matrix3<f64>,
+    /// A1 W1^T phi and A2 W2^T phi.
+    pub nn1: &'a Vector3<f64>,
+    pub nn2: &'a Vector3<f64>,
+    pub d1_hat: &'a Vector3<f64>,
+    pub d2_hat: &'a Vector3<f64>,
+    /// G_hat sat(u).
+    pub control: &'a Vector3<f64>,
+    pub ytil: &'a Vector3<f64>,
+    pub gyro: Option<&'a Vector3<f64>>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct StateObserver {
+    pub x1_hat: Vector3<f64>,
+    pub x2_hat: Vector3<f64>,
+}
+
+impl Default for StateObserver {
+    fn default() -> Self {
+        Self { x1_hat: Vector3::zeros(), x2_hat: Vector3::zeros() }
+    }
+}
+
+impl StateObserver {
+    pub fn update(&mut self, cfg: &StateObserverConfig, drive: &ObserverDrive<'_>, dt: f64) {
+        let x1_rate = drive.g1 * self.x2_hat + drive.nn1 + drive.d1_hat;
+        let x2_rate = drive.nn2 + drive.control + drive.d2_hat + axes(&cfg.c2).component_mul(drive.ytil);
+        let mut x1 = self.x1_hat + x1_rate * dt + exact_gain(&axes(&cfg.c1), dt).component_mul(drive.ytil);
+        x1[2] = wrap_angle(x1[2]);
+        let mut x2 = self.x2_hat + x2_rate * dt;
+        if let Some(w) = drive.gyro {
+            x2 += exact_gain(&axes(&cfg.gyro_gain), dt).component_mul(&(w - self.x2_hat));
+        }
+        self.x1_hat = x1;
+        self.x2_hat = x2;
+    }
+}

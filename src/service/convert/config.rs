@@ -1,0 +1,338 @@
+//! Controller configuration between proto and domain.
+//!
+//! A request's configuration is a set of overrides: every proto field is
+//! optional and a field left out keeps the preset's value. A response echoes
+//! the effective configuration with every field set. Field paths in errors
+//! are the proto paths (`config.composite.tracking.ke1.roll`), which are the
+//! domain paths under a `config.<kind>.` prefix because the names mirror.
+
+use crate::control::{self, ControllerKind};
+use crate::proto;
+use crate::proto::controller_config::Kind as ProtoKind;
+use crate::{Error, FieldViolation};
+
+/// Applies the fields that are set in a proto message over a domain value.
+trait Overlay<P> {
+    fn overlay(&mut self, overrides: &P, path: &str, violations: &mut Vec<FieldViolation>);
+}
+
+/// Mirrors a domain config struct and its proto message: `scalars` are
+/// `optional` proto scalars, `messages` are nested config messages.
+macro_rules! mirror {
+    ($name:ident { $($scalar:ident),* ; $($message:ident),* }) => {
+        impl Overlay<proto::$name> for control::$name {
+            #[allow(unused_variables)]
+            fn overlay(&mut self, overrides: &proto::$name, path: &str, violations: &mut Vec<FieldViolation>) {
+                $( if let Some(value) = overrides.$scalar { self.$scalar = value; } )*
+                $(
+                    if let Some(message) = &overrides.$message {
+                        let path = format!("{path}.{}", stringify!($message));
+                        self.$message.overlay(message, &path, violations);
+                    }
+                )*
+            }
+        }
+
+        impl From<&control::$name> for proto::$name {
+            fn from(value: &control::$name) -> Self {
+                Self {
+                    $( $scalar: Some(value.$scalar), )*
+                    $( $message: Some((&value.$message).into()), )*
+                }
+            }
+        }
+    };
+}
+
+mirror!(Axes { roll, pitch, yaw ; });
+mirror!(Range { min, max ; });
+mirror!(SurfaceLimits { ; aileron, elevator, rudder });
+mirror!(SensorRange { ; roll, pitch, yaw });
+mirror!(SurfaceRow { aileron, elevator, rudder ; });
+mirror!(EffectivenessMatrix { ; p, q, r });
+mirror!(StateObserverConfig { ; a1, a2, c1, c2, gyro_gain });
+mirror!(RbfConfig {
+    attitude_centres, rate_centres, attitude_span, rate_span, width,
+    gamma1, gamma2, sigma1, sigma2, weight_limit ;
+});
+mirror!(FaultObserverConfig { ; iota, eta, epsilon, rate });
+mirror!(DisturbanceObserverConfig { kinematic_enabled ; k1, k2 });
+mirror!(AuxiliaryConfig { zeta1_limit, zeta2_limit ; tau1, tau2 });
+mirror!(TrackingConfig { filter_time_constant, reference_filter_bandwidth ; ke1, ke2 });
+mirror!(EffectivenessConfig { trim_airspeed, adaptation_enabled, gamma, min_scale, max_scale ; nominal });
+mirror!(CompositeConfig {
+    max_dt ;
+    surfaces, sensor_range, kinematics, observer, rbf, fault, disturbance, auxiliary,
+    tracking, effectiveness
+});
+mirror!(BacksteppingConfig {
+    max_dt, trim_airspeed, derivative_filter_bandwidth ; surfaces, ke1, ke2, effectiveness
+});
+mirror!(RateLoopAxis { p, i, imax, ff ; });
+mirror!(CascadeConfig {
+    max_dt, roll_time_constant, pitch_time_constant, trim_airspeed, derivative_filter_bandwidth,
+    yaw_time_constant ;
+    surfaces, max_rates, roll, pitch, yaw, control_signs
+});
+
+// One sensor channel: the domain says `None` for a channel that never clips.
+impl Overlay<proto::SensorChannelRange> for Option<control::Range> {
+    fn overlay(
+        &mut self,
+        overrides: &proto::SensorChannelRange,
+        path: &str,
+        violations: &mut Vec<FieldViolation>,
+    ) {
+        if overrides.unbounded == Some(true) {
+            for (name, value) in [("min", overrides.min), ("max", overrides.max)] {
+                if value.is_some() {
+                    violations.push(FieldViolation::new(
+                        format!("{path}.{name}"),
+                        "must be left out when unbounded is true",
+                    ));
+                }
+            }
+            *self = None;
+            return;
+        }
+        match (self.as_mut(), overrides.min, overrides.max) {
+            (Some(range), min, max) => {
+                range.min = min.unwrap_or(range.min);
+                range.max = max.unwrap_or(range.max);
+            }
+            (None, Some(min), Some(max)) => *self = Some(control::Range { min, max }),
+            (None, None, None) if overrides.unbounded.is_none() => {}
+            (None, min, max) => {
+                for (name, value) in [("min", min), ("max", max)] {
+                    if value.is_none() {
+                        violations.push(FieldViolation::new(
+                            format!("{path}.{name}"),
+                            "required: the preset's channel is unbounded, so a bounded one needs both min and max",
+                        ));
+                    }
+                }
+            }
+        }
+    }
+}
+
+impl From<&Option<control::Range>> for proto::SensorChannelRange {
+    fn from(value: &Option<control::Range>) -> Self {
+        match value {
+            Some(range) => Self {
+                unbounded: Some(false),
+                min: Some(range.min),
+                max: Some(range.max),
+            },
+            None => Self {
+                unbounded: Some(true),
+                min: None,
+                max: None,
+            },
+        }
+    }
+}
+
+impl Overlay<proto::KinematicsConfig> for control::KinematicsConfig {
+    fn overlay(
+        &mut self,
+        overrides: &proto::KinematicsConfig,
+        path: &str,
+        violations: &mut Vec<FieldViolation>,
+    ) {
+        match proto::KinematicsMode::try_from(overrides.mode) {
+            Ok(proto::KinematicsMode::Unspecified) => {}
+            Ok(proto::KinematicsMode::Euler) => self.mode = control::KinematicsMode::Euler,
+            Ok(proto::KinematicsMode::Constant) => self.mode = control::KinematicsMode::Constant,
+            Err(_) => violations.push(FieldViolation::new(
+                format!("{path}.mode"),
+                format!("unknown kinematics mode {}", overrides.mode),
+            )),
+        }
+        if let Some(b1) = &overrides.b1 {
+            self.b1.overlay(b1, &format!("{path}.b1"), violations);
+        }
+    }
+}
+
+impl From<&control::KinematicsConfig> for proto::KinematicsConfig {
+    fn from(value: &control::KinematicsConfig) -> Self {
+        let mode = match value.mode {
+            control::KinematicsMode::Euler => proto::KinematicsMode::Euler,
+            control::KinematicsMode::Constant => proto::KinematicsMode::Constant,
+        };
+        Self {
+            mode: mode as i32,
+            b1: Some((&value.b1).into()),
+        }
+    }
+}
+
+impl From<&control::ControllerConfig> for proto::ControllerConfig {
+    fn from(value: &control::ControllerConfig) -> Self {
+        let kind = match value {
+            control::ControllerConfig::Composite(c) => ProtoKind::Composite(c.into()),
+            control::ControllerConfig::Backstepping(c) => ProtoKind::Backstepping(c.into()),
+            control::ControllerConfig::Cascade(c) => ProtoKind::Cascade(c.into()),
+        };
+        Self { kind: Some(kind) }
+    }
+}
+
+/// The proto name of a kind, as used in field paths (`config.composite`).
+pub fn kind_name(kind: ControllerKind) -> &'static str {
+    match kind {
+        ControllerKind::Composite => "composite",
+        ControllerKind::Backstepping => "backstepping",
+        ControllerKind::Cascade => "cascade",
+    }
+}
+
+pub fn kind_from_proto(kind: i32) -> Result<ControllerKind, FieldViolation> {
+    match proto::ControllerKind::try_from(kind) {
+        Ok(proto::ControllerKind::Composite) => Ok(ControllerKind::Composite),
+        Ok(proto::ControllerKind::Backstepping) => Ok(ControllerKind::Backstepping),
+        Ok(proto::ControllerKind::Cascade) => Ok(ControllerKind::Cascade),
+        Ok(proto::ControllerKind::Unspecified) => Err(FieldViolation::new(
+            "kind",
+            "required: composite, backstepping or cascade",
+        )),
+        Err(_) => Err(FieldViolation::new(
+            "kind",
+            format!("unknown controller kind {kind}"),
+        )),
+    }
+}
+
+pub fn kind_to_proto(kind: ControllerKind) -> proto::ControllerKind {
+    match kind {
+        ControllerKind::Composite => proto::ControllerKind::Composite,
+        ControllerKind::Backstepping => proto::ControllerKind::Backstepping,
+        ControllerKind::Cascade => proto::ControllerKind::Cascade,
+    }
+}
+
+/// Applies `overrides` over `base` (a preset of `kind`) and validates the
+/// result. Every violation is returned at once, named by its proto path.
+pub fn effective_config(
+    kind: ControllerKind,
+    mut base: control::ControllerConfig,
+    overrides: Option<&proto::ControllerConfig>,
+) -> Result<control::ControllerConfig, Vec<FieldViolation>> {
+    let prefix = format!("config.{}", kind_name(kind));
+    let mut violations = Vec::new();
+    match (&mut base, overrides.and_then(|c| c.kind.as_ref())) {
+        (_, None) => {}
+        (control::ControllerConfig::Composite(c), Some(ProtoKind::Composite(o))) => {
+            c.overlay(o, &prefix, &mut violations)
+        }
+        (control::ControllerConfig::Backstepping(c), Some(ProtoKind::Backstepping(o))) => {
+            c.overlay(o, &prefix, &mut violations)
+        }
+        (control::ControllerConfig::Cascade(c), Some(ProtoKind::Cascade(o))) => {
+            c.overlay(o, &prefix, &mut violations)
+        }
+        (_, Some(other)) => {
+            let given = match other {
+                ProtoKind::Composite(_) => "composite",
+                ProtoKind::Backstepping(_) => "backstepping",
+                ProtoKind::Cascade(_) => "cascade",
+            };
+            violations.push(FieldViolation::new(
+                format!("config.{given}"),
+                format!("does not match the session's kind {}", kind_name(kind)),
+            ));
+        }
+    }
+    if violations.is_empty() {
+        violations.extend(base.validate().into_iter().map(|v| FieldViolation {
+            field: format!("{prefix}.{}", v.field),
+            description: v.description,
+        }));
+    }
+    if violations.is_empty() {
+        Ok(base)
+    } else {
+        Err(violations)
+    }
+}
+
+/// Adds `prefix.` in front of every field of an `InvalidArgument`.
+pub fn prefix_fields(err: Error, prefix: &str) -> Error {
+    match err {
+        Error::InvalidArgument(violations) => Error::InvalidArgument(
+            violations
+                .into_iter()
+                .map(|v| FieldViolation {
+                    field: format!("{prefix}.{}", v.field),
+                    description: v.description,
+                })
+                .collect(),
+        ),
+        Error::FailedPrecondition { field, description } => Error::FailedPrecondition {
+            field: format!("{prefix}.{field}"),
+            description,
+        },
+        other => other,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::control::preset;
+
+    #[test]
+    fn a_full_proto_config_over_any_preset_reproduces_itself() {
+        for (kind, from, over) in [
+            (ControllerKind::Composite, "default", "paper"),
+            (ControllerKind::Composite, "paper", "default"),
+            (ControllerKind::Backstepping, "default", "default"),
+            (ControllerKind::Cascade, "default", "default"),
+        ] {
+            let source = preset(kind, from).unwrap();
+            let echoed = proto::ControllerConfig::from(&source);
+            let rebuilt =
+                effective_config(kind, preset(kind, over).unwrap(), Some(&echoed)).unwrap();
+            assert_eq!(rebuilt, source, "{kind:?} {from} over {over}");
+        }
+    }
+
+    #[test]
+    fn sensor_channels_switch_between_bounded_and_unbounded() {
+        let mut channel: Option<control::Range> = None;
+        let mut violations = Vec::new();
+        let only_min = proto::SensorChannelRange {
+            unbounded: Some(false),
+            min: Some(-0.3),
+            max: None,
+        };
+        channel.overlay(
+            &only_min,
+            "config.composite.sensor_range.yaw",
+            &mut violations,
+        );
+        assert_eq!(violations[0].field, "config.composite.sensor_range.yaw.max");
+        violations.clear();
+        let both = proto::SensorChannelRange {
+            unbounded: None,
+            min: Some(-0.3),
+            max: Some(0.3),
+        };
+        channel.overlay(&both, "p", &mut violations);
+        assert_eq!(
+            channel,
+            Some(control::Range {
+                min: -0.3,
+                max: 0.3
+            })
+        );
+        let unbounded = proto::SensorChannelRange {
+            unbounded: Some(true),
+            min: None,
+            max: None,
+        };
+        channel.overlay(&unbounded, "p", &mut violations);
+        assert_eq!((channel, violations.len()), (None, 0));
+    }
+}

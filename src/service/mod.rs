@@ -1,0 +1,11 @@
+//! The gRPC adapter: validate, convert, call the domain, convert back.
+
+mod auth;
+mod control_service;
+pub mod convert;
+pub mod server;
+pub mod status;
+
+pub use auth::Authenticator;
+pub use control_service::ControlService;
+pub use server::{ServerOptions, serve, shutdown_signal};

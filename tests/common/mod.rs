@@ -1,0 +1,144 @@
+//! Helpers shared by the service tests: a real server on an ephemeral
+//! loopback port, clients for it, and deterministic step requests.
+#![allow(dead_code)] // each test crate uses a different subset
+
+use std::net::SocketAddr;
+use std::time::Duration;
+
+use skyhold::proto;
+use skyhold::proto::control_service_client::ControlServiceClient;
+use skyhold::service::{ServerOptions, serve};
+use tokio::sync::oneshot;
+use tokio::task::JoinHandle;
+use tonic::transport::Channel;
+use tonic_types::StatusExt;
+
+/// A server running in this process on 127.0.0.1:0.
+pub struct TestServer {
+    pub addr: SocketAddr,
+    stop: Option<oneshot::Sender<()>>,
+    task: JoinHandle<()>,
+}
+
+impl TestServer {
+    pub async fn start() -> Self {
+        Self::with_options(ServerOptions::default()).await
+    }
+
+    pub async fn with_options(options: ServerOptions) -> Self {
+        let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
+            .await
+            .expect("bind loopback");
+        let addr = listener.local_addr().unwrap();
+        let (stop, stopped) = oneshot::channel::<()>();
+        let task = tokio::spawn(async move {
+            serve(options, listener, async {
+                stopped.await.ok();
+            })
+            .await
+            .expect("server runs");
+        });
+        Self {
+            addr,
+            stop: Some(stop),
+            task,
+        }
+    }
+
+    pub async fn channel(&self) -> Channel {
+        tonic::transport::Endpoint::from_shared(format!("http://{}", self.addr))
+            .unwrap()
+            .connect_timeout(Duration::from_secs(5))
+            .connect()
+            .await
+            .expect("connect to the test server")
+    }
+
+    pub async fn client(&self) -> ControlServiceClient<Channel> {
+        ControlServiceClient::new(self.channel().await)
+    }
+
+    /// Signals shutdown and waits for the server to finish draining.
+    pub async fn stop(mut self) {
+        if let Some(stop) = self.stop.take() {
+            stop.send(()).ok();
+        }
+        (&mut self.task).await.expect("server task");
+    }
+}
+
+impl Drop for TestServer {
+    fn drop(&mut self) {
+        self.task.abort();
+    }
+}
+
+pub fn create_request(id: &str, kind: proto::ControllerKind) -> proto::CreateSessionRequest {
+    proto::CreateSessionRequest {
+        session_id: id.to_owned(),
+        kind: kind as i32,
+        preset: String::new(),
+        config: None,
+    }
+}
+
+pub async fn create(
+    client: &mut ControlServiceClient<Channel>,
+    id: &str,
+    kind: proto::ControllerKind,
+) -> proto::SessionInfo {
+    client
+        .create_session(create_request(id, kind))
+        .await
+        .expect("create session")
+        .into_inner()
+        .session
+        .unwrap()
+}
+
+/// Step `k` (1-based) of a deterministic flight: a slow roll-pitch-yaw
+/// manoeuvre measured with a small offset, with gyro and airspeed.
+pub fn step_request(session_id: &str, k: u64) -> proto::StepRequest {
+    let t = k as f64 * 0.01;
+    proto::StepRequest {
+        session_id: session_id.to_owned(),
+        sequence: k,
+        dt: 0.01,
+        attitude: Some(proto::Attitude {
+            roll: 0.15 * (0.7 * t).sin(),
+            pitch: 0.05 + 0.04 * (0.5 * t).cos(),
+            yaw: 0.1 * (0.3 * t).sin(),
+        }),
+        gyro: Some(proto::BodyRates {
+            p: 0.105 * (0.7 * t).cos(),
+            q: -0.02 * (0.5 * t).sin(),
+            r: 0.03 * (0.3 * t).cos(),
+        }),
+        airspeed: Some(25.0),
+        reference: Some(proto::Attitude {
+            roll: 0.2,
+            pitch: 0.08,
+            yaw: 0.1,
+        }),
+        reference_rates: None,
+    }
+}
+
+/// A response with the one field that may differ between runs zeroed.
+pub fn comparable(mut response: proto::StepResponse) -> proto::StepResponse {
+    response.compute_time_ns = 0;
+    response
+}
+
+/// The fields named by an INVALID_ARGUMENT status's `BadRequest` details.
+pub fn violated_fields(status: &tonic::Status) -> Vec<String> {
+    status
+        .get_error_details()
+        .bad_request()
+        .map(|b| b.field_violations.iter().map(|v| v.field.clone()).collect())
+        .unwrap_or_default()
+}
+
+pub fn stream_step(step: proto::StepRequest) -> proto::StepStreamRequest {
+    proto::StepStreamRequest { step: Some(step) }
+}

@@ -1,0 +1,173 @@
+//! Issue 2's acceptance on the `paper` scenario, over 8 noise seeds, with the
+//! shipped `default` composite preset and a rate gyro:
+//! - tracking error at most 0.5 deg on every axis for t in [5, 20] s;
+//! - observer attitude error at most 0.5 deg at t = 2 s;
+//! - dynamic-disturbance estimate within 10% of the gust amplitude within 1 s
+//!   of each gust edge (see `sim::metrics` for how settling is judged);
+//! - fault estimate error at most 0.5 deg on channels that are not clipped,
+//!   for t >= 10 s, and bounded (by the drift itself) on the clipped one;
+//! - max tracking error after 5 s at most half that of `backstepping` and of
+//!   `cascade` on the same run.
+//! Without a gyro: the run completes, the fault is reported unobservable and
+//! the tracking error stays within the drift plus 0.6 deg. The `paper` preset
+//! (Table 2) flies and its numbers are printed as they are.
+
+use skyhold::control::{Axes, ControllerKind, preset};
+use skyhold::sim::{self, Airframe, Scenario, Summary};
+
+const SEEDS: std::ops::RangeInclusive<u64> = 1..=8;
+
+fn fly(kind: ControllerKind, preset_name: &str, scenario: &Scenario, seed: u64) -> Summary {
+    let mut config = preset(kind, preset_name).expect("preset exists");
+    sim::configure_for(scenario, &mut config);
+    sim::run(scenario, &config, &Airframe::aerosonde(), seed)
+        .expect("valid run")
+        .summary
+}
+
+fn per_axis(a: &Axes) -> [(&'static str, f64); 3] {
+    [("roll", a.roll), ("pitch", a.pitch), ("yaw", a.yaw)]
+}
+
+fn worst(a: &Axes) -> f64 {
+    a.roll.max(a.pitch).max(a.yaw)
+}
+
+/// A baseline that lost the aircraft before t = 5 s has no error after 5 s
+/// (NaN): it counts as unboundedly worse.
+fn at_most_half_of(composite: &Summary, baseline: &Summary, failures: &mut Vec<String>) {
+    let c = worst(&composite.max_abs_tracking_error_deg_after_5s);
+    let b = worst(&baseline.max_abs_tracking_error_deg_after_5s);
+    let holds = if b.is_nan() {
+        baseline.lost_control
+    } else {
+        c <= 0.5 * b
+    };
+    if !holds {
+        failures.push(format!(
+            "seed {}: composite max error {c:.3} deg is not at most half of {}'s {b:.3} deg",
+            composite.seed, baseline.controller
+        ));
+    }
+}
+
+#[test]
+fn default_composite_meets_the_acceptance_over_eight_seeds() {
+    let scenario = Scenario::paper();
+    let mut failures = Vec::new();
+    for seed in SEEDS {
+        let c = fly(ControllerKind::Composite, "default", &scenario, seed);
+        let back = fly(ControllerKind::Backstepping, "default", &scenario, seed);
+        let cascade = fly(ControllerKind::Cascade, "default", &scenario, seed);
+        println!("{}", serde_json::to_string(&c).unwrap());
+        let mut fail = |what: String| failures.push(format!("seed {seed}: {what}"));
+        if c.lost_control {
+            fail(format!("lost control: {:?}", c.lost_control_reason));
+        }
+        if !c.surfaces_within_limits {
+            fail("a surface command left its limits".into());
+        }
+        if !c.fault_observable {
+            fail("the fault is reported unobservable with a gyro".into());
+        }
+        for (axis, e) in per_axis(&c.max_abs_tracking_error_deg_after_5s) {
+            if !(e <= 0.5) {
+                fail(format!("{axis} tracking error after 5 s {e:.3} deg > 0.5"));
+            }
+        }
+        for (axis, e) in per_axis(&c.observer_error_deg_at_2s) {
+            if !(e <= 0.5) {
+                fail(format!("{axis} observer error at 2 s {e:.3} deg > 0.5"));
+            }
+        }
+        assert_eq!(c.disturbance_settle_s.len(), 2, "two gust edges");
+        for edge in &c.disturbance_settle_s {
+            for (axis, t) in [
+                ("roll", edge.roll),
+                ("pitch", edge.pitch),
+                ("yaw", edge.yaw),
+            ] {
+                if !t.is_some_and(|t| t <= 1.0) {
+                    fail(format!(
+                        "{axis} disturbance estimate after the edge at {} s settles in {t:?} s > 1",
+                        edge.edge_s
+                    ));
+                }
+            }
+        }
+        let clipped = per_axis(&c.clipped_fraction);
+        let amplitude = scenario.fault.amplitude;
+        for (i, (axis, e)) in per_axis(&c.fault_estimate_error_deg_max_after_10s)
+            .into_iter()
+            .enumerate()
+        {
+            let bound = if clipped[i].1 > 0.0 {
+                amplitude[i].abs().to_degrees()
+            } else {
+                0.5
+            };
+            if !(e <= bound) {
+                fail(format!(
+                    "{axis} fault estimate error after 10 s {e:.3} deg > {bound:.2} (clipped share {:.2})",
+                    clipped[i].1
+                ));
+            }
+        }
+        at_most_half_of(&c, &back, &mut failures);
+        at_most_half_of(&c, &cascade, &mut failures);
+    }
+    assert!(
+        failures.is_empty(),
+        "acceptance not met:\n{}",
+        failures.join("\n")
+    );
+}
+
+#[test]
+fn without_gyro_the_fault_is_unobservable_and_the_error_stays_within_the_drift() {
+    let mut scenario = Scenario::paper();
+    scenario.gyro = false;
+    let mut failures = Vec::new();
+    for seed in SEEDS {
+        let c = fly(ControllerKind::Composite, "default", &scenario, seed);
+        println!("{}", serde_json::to_string(&c).unwrap());
+        if c.lost_control || (c.completed_s - scenario.duration).abs() > 1e-9 {
+            failures.push(format!(
+                "seed {seed}: did not complete: {:?}",
+                c.lost_control_reason
+            ));
+        }
+        if c.fault_observable {
+            failures.push(format!(
+                "seed {seed}: the fault is reported observable without a gyro"
+            ));
+        }
+        for (axis, e) in per_axis(&c.max_tracking_error_minus_drift_deg_after_5s) {
+            if !(e <= 0.6) {
+                failures.push(format!(
+                    "seed {seed}: {axis} tracking error exceeds the drift by {e:.3} deg > 0.6"
+                ));
+            }
+        }
+    }
+    assert!(
+        failures.is_empty(),
+        "no-gyro acceptance not met:\n{}",
+        failures.join("\n")
+    );
+}
+
+#[test]
+fn paper_preset_flies_and_reports_its_numbers() {
+    let scenario = Scenario::paper();
+    let c = fly(ControllerKind::Composite, "paper", &scenario, 1);
+    println!(
+        "paper preset: {}",
+        serde_json::to_string_pretty(&c).unwrap()
+    );
+    assert!(c.completed_s > 0.0);
+    for (axis, e) in per_axis(&c.rms_tracking_error_deg) {
+        assert!(e.is_finite(), "{axis} rms error is not finite");
+    }
+    assert!(c.saturated_fraction.is_finite());
+}

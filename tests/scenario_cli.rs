@@ -1,0 +1,157 @@
+//! `skyhold simulate` end to end: the files it writes, and `--airframe FILE`.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+use skyhold::sim::{AEROSONDE_TOML, Airframe};
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("skyhold-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn simulate(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_skyhold"))
+        .arg("simulate")
+        .args(args)
+        .output()
+        .expect("the binary runs")
+}
+
+#[test]
+fn writes_trace_summary_and_plots_for_every_controller() {
+    let out = scratch("simulate-all");
+    let o = simulate(&[
+        "--scenario",
+        "paper",
+        "--controller",
+        "all",
+        "--duration",
+        "6",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    for name in ["composite", "backstepping", "cascade"] {
+        assert!(stdout.contains(name), "table lacks {name}:\n{stdout}");
+        assert!(out.join(format!("estimates_{name}.svg")).exists());
+    }
+    assert!(
+        out.join("auxiliary_composite.svg").exists(),
+        "the composite has anti-windup states"
+    );
+    for svg in ["attitude.svg", "surfaces.svg"] {
+        let text = std::fs::read_to_string(out.join(svg)).unwrap();
+        assert!(
+            text.starts_with("<svg") && text.contains("<polyline"),
+            "{svg} has no lines"
+        );
+    }
+    let csv = std::fs::read_to_string(out.join("trace.csv")).unwrap();
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    for column in [
+        "controller",
+        "t",
+        "attitude_roll",
+        "est_fault_yaw",
+        "lumped_disturbance_pitch",
+        "command_rudder",
+        "zeta2_yaw",
+        "g_hat_p_aileron",
+    ] {
+        assert!(header.contains(&column), "trace.csv lacks {column}");
+    }
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    assert!(rows.iter().all(|r| r.len() == header.len()));
+    assert_eq!(rows.iter().filter(|r| r[0] == "cascade").count(), 600);
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let composite = &summary["controllers"]["composite"];
+    for field in [
+        "max_abs_tracking_error_deg_after_5s",
+        "rms_tracking_error_deg",
+        "observer_error_deg_at_2s",
+        "fault_estimate_error_deg_max_after_10s",
+        "disturbance_settle_s",
+        "saturated_fraction",
+        "surfaces_within_limits",
+        "fault_observable",
+    ] {
+        assert!(!composite[field].is_null(), "summary lacks {field}");
+    }
+    assert!(composite["max_abs_tracking_error_deg_after_5s"]["roll"].is_number());
+    assert_eq!(summary["scenario"]["duration"], 6.0);
+}
+
+#[test]
+fn airframe_flag_loads_another_file() {
+    let dir = scratch("airframe");
+    let heavier = AEROSONDE_TOML
+        .replace("name = \"aerosonde\"", "name = \"heavy-test\"")
+        .replace("jx = 0.8244", "jx = 1.6");
+    let path = dir.join("heavy.toml");
+    std::fs::write(&path, &heavier).unwrap();
+    let loaded = Airframe::from_file(&path).unwrap();
+    assert_eq!(loaded.name, "heavy-test");
+    assert_eq!(loaded.inertia.jx, 1.6);
+    assert!(
+        (loaded.effectiveness_at(25.0)[(0, 0)]
+            - Airframe::aerosonde().effectiveness_at(25.0)[(0, 0)])
+            .abs()
+            > 10.0
+    );
+
+    let out = dir.join("out");
+    let o = simulate(&[
+        "--controller",
+        "composite",
+        "--duration",
+        "2",
+        "--no-plots",
+        "--airframe",
+        path.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["airframe"]["name"], "heavy-test");
+    assert_eq!(summary["airframe"]["inertia"]["jx"], 1.6);
+    assert!(String::from_utf8_lossy(&o.stdout).contains("heavy-test"));
+}
+
+#[test]
+fn a_bad_airframe_file_names_the_field() {
+    let dir = scratch("bad-airframe");
+    let path = dir.join("bad.toml");
+    std::fs::write(&path, AEROSONDE_TOML.replace("jy = 1.135", "jy = -1.0")).unwrap();
+    let o = simulate(&[
+        "--airframe",
+        path.to_str().unwrap(),
+        "--out",
+        dir.join("out").to_str().unwrap(),
+    ]);
+    assert!(!o.status.success());
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(stderr.contains("inertia.jy"), "{stderr}");
+
+    std::fs::write(
+        &path,
+        AEROSONDE_TOML.replace("C_m_alpha = -2.74", "C_m_alpha = \"steep\""),
+    )
+    .unwrap();
+    let err = Airframe::from_file(&path).unwrap_err().to_string();
+    assert!(err.contains("moments.C_m_alpha"), "{err}");
+    let err = Airframe::from_file(dir.join("missing.toml"))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("airframe") && err.contains("missing.toml"),
+        "{err}"
+    );
+}

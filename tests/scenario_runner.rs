@@ -1,0 +1,180 @@
+//! The closed loop itself: determinism, the zero-order hold at the control
+//! rate, the plant's own saturation, loss-of-control detection and the
+//! recorded truth, flown with simple controllers of the test's own.
+
+use nalgebra::{Matrix3, Vector3};
+use skyhold::control::{ControllerKind, Estimates, StepInput, StepOutput, preset};
+use skyhold::sim::{self, Airframe, AttitudeController, Scenario};
+
+/// Commands a fixed deflection and records what it was given.
+struct Fixed {
+    command: Vector3<f64>,
+    inputs: Vec<StepInput>,
+}
+
+impl AttitudeController for Fixed {
+    fn step(&mut self, input: &StepInput) -> skyhold::Result<StepOutput> {
+        self.inputs.push(*input);
+        let zero = Vector3::zeros();
+        Ok(StepOutput {
+            command: self.command,
+            unsaturated: self.command,
+            saturated: [false; 3],
+            estimates: Estimates {
+                attitude: input.attitude,
+                rates: input.gyro.unwrap_or(zero),
+                sensor_fault: zero,
+                kinematic_disturbance: zero,
+                dynamic_disturbance: zero,
+                zeta1: zero,
+                zeta2: zero,
+                effectiveness: Matrix3::zeros(),
+            },
+            fault_observable: false,
+            tracking_error: input.attitude - input.reference,
+        })
+    }
+}
+
+fn fixed(command: Vector3<f64>) -> Fixed {
+    Fixed {
+        command,
+        inputs: Vec::new(),
+    }
+}
+
+#[test]
+fn same_seed_gives_the_same_run_and_another_seed_another() {
+    let scenario = Scenario::paper();
+    let mut config = preset(ControllerKind::Composite, "default").unwrap();
+    sim::configure_for(&scenario, &mut config);
+    let airframe = Airframe::aerosonde();
+    let strip = |r: sim::RunResult| {
+        r.trace
+            .samples
+            .into_iter()
+            .map(|mut s| {
+                s.step_time_ns = 0;
+                s
+            })
+            .collect::<Vec<_>>()
+    };
+    let a = strip(sim::run(&scenario, &config, &airframe, 3).unwrap());
+    let b = strip(sim::run(&scenario, &config, &airframe, 3).unwrap());
+    let c = strip(sim::run(&scenario, &config, &airframe, 4).unwrap());
+    assert_eq!(a.len(), 2000);
+    assert!(a == b, "same seed, different runs");
+    assert!(a != c, "different seeds, same noise");
+}
+
+#[test]
+fn controller_runs_at_the_control_rate_and_sees_the_scenario() {
+    let mut scenario = Scenario::paper();
+    scenario.gust.enabled = false;
+    scenario.harmonic.enabled = false;
+    let airframe = Airframe::aerosonde();
+    let mut c = fixed(airframe.trim_deflections());
+    let result = sim::run_with(&scenario, &airframe, 1, &mut c, "trim").unwrap();
+    assert_eq!(c.inputs.len(), 2000);
+    assert!(
+        c.inputs
+            .iter()
+            .all(|i| i.dt == 0.01 && i.gyro.is_some() && i.airspeed == Some(25.0))
+    );
+    let s = &result.trace.samples;
+    // Without disturbance, trim deflections hold the trim attitude for the whole run.
+    let trim = Vector3::new(0.0, airframe.trim.theta, 0.0);
+    assert!(
+        s.iter()
+            .all(|x| (x.attitude - trim).norm() < 1e-9 && x.rates.norm() < 1e-9)
+    );
+    assert!(!result.summary.lost_control);
+    // Truth is recorded beside the measurement: their difference is the drift plus noise (unclipped yaw).
+    let late = &s[1900];
+    let residual = late.measurement.z - late.attitude.z - late.fault.z;
+    assert!(residual.abs() < 5.0 * scenario.noise.attitude, "{residual}");
+    assert!((late.fault.z - 4f64.to_radians()).abs() < 1e-3);
+    // The lumped residual is the true angular acceleration when G_hat is zero.
+    assert!(
+        s.iter()
+            .all(|x| x.lumped_disturbance.iter().all(|v| v.is_finite()))
+    );
+}
+
+#[test]
+fn the_plant_saturates_what_the_controller_asks_for() {
+    let mut scenario = Scenario::paper();
+    scenario.duration = 0.5;
+    let airframe = Airframe::aerosonde();
+    let mut c = fixed(Vector3::new(1.0, -1.0, 1.0));
+    let result = sim::run_with(&scenario, &airframe, 1, &mut c, "hard-over").unwrap();
+    let first = result.trace.samples[0];
+    assert_eq!(
+        first.applied,
+        Vector3::new(25f64.to_radians(), -25f64.to_radians(), 30f64.to_radians())
+    );
+    assert!(!result.summary.surfaces_within_limits);
+    assert_eq!(result.summary.saturated_fraction, 1.0);
+}
+
+#[test]
+fn leaving_the_envelope_is_reported_and_the_record_goes_on() {
+    let scenario = Scenario::paper();
+    let airframe = Airframe::aerosonde();
+    let mut c = fixed(Vector3::new(0.2, airframe.trim_deflections().y, 0.0));
+    let result = sim::run_with(&scenario, &airframe, 1, &mut c, "rolling").unwrap();
+    let s = &result.summary;
+    assert!(s.lost_control, "a held aileron rolls the aircraft over");
+    assert!(
+        s.lost_control_reason.as_deref().unwrap().contains("roll"),
+        "{:?}",
+        s.lost_control_reason
+    );
+    assert!(
+        result
+            .trace
+            .samples
+            .iter()
+            .any(|x| x.attitude.x.abs() > 80f64.to_radians())
+    );
+    assert!(
+        s.disturbance_settle_s.iter().all(|e| e.roll.is_none()),
+        "no estimate, no settling"
+    );
+}
+
+#[test]
+fn switches_remove_their_part() {
+    let mut scenario = Scenario::paper();
+    scenario.noise.enabled = false;
+    scenario.fault.enabled = false;
+    scenario.clipping = false;
+    scenario.gyro = false;
+    let airframe = Airframe::aerosonde();
+    let mut c = fixed(airframe.trim_deflections());
+    let result = sim::run_with(&scenario, &airframe, 1, &mut c, "clean").unwrap();
+    assert!(c.inputs.iter().all(|i| i.gyro.is_none()));
+    for x in &result.trace.samples {
+        assert_eq!(
+            x.measurement,
+            Vector3::new(x.attitude.x, x.attitude.y, x.attitude.z)
+        );
+        assert_eq!(x.fault, Vector3::zeros());
+        assert_eq!(x.clipped, [false; 3]);
+    }
+}
+
+#[test]
+fn an_invalid_scenario_or_airframe_is_rejected_with_its_field() {
+    let airframe = Airframe::aerosonde();
+    let mut scenario = Scenario::paper();
+    scenario.control_rate_hz = 0.0;
+    let mut c = fixed(Vector3::zeros());
+    let err = sim::run_with(&scenario, &airframe, 1, &mut c, "x").unwrap_err();
+    assert!(err.to_string().contains("control_rate_hz"), "{err}");
+    let mut bad = airframe.clone();
+    bad.inertia.jy = -1.0;
+    let err = sim::run_with(&Scenario::paper(), &bad, 1, &mut c, "x").unwrap_err();
+    assert!(err.to_string().contains("airframe.inertia.jy"), "{err}");
+    assert!(c.inputs.is_empty(), "nothing flew");
+}

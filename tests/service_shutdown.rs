@@ -1,0 +1,263 @@
+//! The `skyhold` binary: the listening line, `skyhold health`, and graceful
+//! shutdown on SIGTERM with a stream still open.
+
+mod common;
+
+use std::io::{BufRead, BufReader};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::time::{Duration, Instant};
+
+use common::{create, step_request, stream_step};
+use skyhold::proto::ControllerKind;
+use skyhold::proto::control_service_client::ControlServiceClient;
+use tokio::sync::mpsc;
+use tokio_stream::wrappers::ReceiverStream;
+use tonic_health::pb::HealthCheckRequest;
+use tonic_health::pb::health_check_response::ServingStatus;
+use tonic_health::pb::health_client::HealthClient;
+
+const BIN: &str = env!("CARGO_BIN_EXE_skyhold");
+
+/// A `skyhold serve` child process, killed if the test fails before it exits.
+struct Served {
+    child: Child,
+    addr: String,
+}
+
+impl Served {
+    fn start(extra: &[&str]) -> Self {
+        let mut child = Command::new(BIN)
+            .args(["serve", "--addr", "127.0.0.1:0", "--log-level", "warn"])
+            .args(extra)
+            .env_remove("SKYHOLD_CONFIG")
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .expect("start skyhold serve");
+        let mut line = String::new();
+        BufReader::new(child.stdout.take().unwrap())
+            .read_line(&mut line)
+            .expect("read the listening line");
+        let addr = line
+            .trim()
+            .strip_prefix("skyhold listening on ")
+            .unwrap_or_else(|| panic!("unexpected first line {line:?}"))
+            .to_owned();
+        Self { child, addr }
+    }
+
+    fn terminate(&self) {
+        let status = Command::new("kill")
+            .args(["-TERM", &self.child.id().to_string()])
+            .status()
+            .unwrap();
+        assert!(status.success());
+    }
+
+    /// Waits for the process to exit, at most `limit` (then the test fails).
+    fn wait(&mut self, limit: Duration) -> ExitStatus {
+        let deadline = Instant::now() + limit;
+        loop {
+            if let Some(status) = self.child.try_wait().unwrap() {
+                return status;
+            }
+            assert!(
+                Instant::now() < deadline,
+                "server still running after {limit:?}"
+            );
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+}
+
+impl Drop for Served {
+    fn drop(&mut self) {
+        if self.child.try_wait().ok().flatten().is_none() {
+            self.child.kill().ok();
+            self.child.wait().ok();
+        }
+    }
+}
+
+fn health_command(addr: &str) -> ExitStatus {
+    Command::new(BIN)
+        .args(["health", "--addr", addr, "--timeout", "5s"])
+        .stdout(Stdio::null())
+        .status()
+        .unwrap()
+}
+
+async fn channel(addr: &str) -> tonic::transport::Channel {
+    tonic::transport::Endpoint::from_shared(format!("http://{addr}"))
+        .unwrap()
+        .connect()
+        .await
+        .unwrap()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn sigterm_drains_an_open_stream_then_exits_zero() {
+    let mut served = Served::start(&["--grace-period", "60s"]);
+    assert!(
+        health_command(&served.addr).success(),
+        "skyhold health says SERVING"
+    );
+
+    let channel = channel(&served.addr).await;
+    let mut client = ControlServiceClient::new(channel.clone());
+    create(&mut client, "flying", ControllerKind::Composite).await;
+    let mut watch = HealthClient::new(channel.clone())
+        .watch(HealthCheckRequest {
+            service: String::new(),
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(
+        watch.message().await.unwrap().unwrap().status(),
+        ServingStatus::Serving
+    );
+
+    let (tx, rx) = mpsc::channel(4);
+    let mut responses = client
+        .step_stream(ReceiverStream::new(rx))
+        .await
+        .unwrap()
+        .into_inner();
+    tx.send(stream_step(step_request("flying", 1)))
+        .await
+        .unwrap();
+    assert!(responses.message().await.unwrap().is_some());
+
+    served.terminate();
+    // Draining: health turns NOT_SERVING while the open stream keeps working.
+    assert_eq!(
+        watch.message().await.unwrap().unwrap().status(),
+        ServingStatus::NotServing
+    );
+    drop(watch);
+    for k in 2..=50 {
+        tx.send(stream_step(step_request("flying", k)))
+            .await
+            .unwrap();
+        let response = responses
+            .message()
+            .await
+            .unwrap()
+            .expect("the stream still answers");
+        match response.result.unwrap() {
+            skyhold::proto::step_stream_response::Result::Step(step) => {
+                assert_eq!(step.sequence, k)
+            }
+            other => panic!("step expected, got {other:?}"),
+        }
+    }
+    drop(tx);
+    assert!(responses.message().await.unwrap().is_none());
+    drop(responses);
+    drop(client);
+    drop(channel);
+
+    let status = tokio::task::spawn_blocking(move || served.wait(Duration::from_secs(30)))
+        .await
+        .unwrap();
+    assert_eq!(status.code(), Some(0), "exit status {status:?}");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_stream_left_open_past_the_grace_period_is_closed_and_the_exit_is_zero() {
+    let mut served = Served::start(&["--grace-period", "300ms"]);
+    let mut client = ControlServiceClient::new(channel(&served.addr).await);
+    create(&mut client, "stuck", ControllerKind::Cascade).await;
+    let (tx, rx) = mpsc::channel(4);
+    let mut responses = client
+        .step_stream(ReceiverStream::new(rx))
+        .await
+        .unwrap()
+        .into_inner();
+    tx.send(stream_step(step_request("stuck", 1)))
+        .await
+        .unwrap();
+    assert!(responses.message().await.unwrap().is_some());
+
+    served.terminate();
+    let status = tokio::task::spawn_blocking(move || served.wait(Duration::from_secs(30)))
+        .await
+        .unwrap();
+    assert_eq!(status.code(), Some(0), "exit status {status:?}");
+    // The client sees its stream end (with an error or a close), not a hang.
+    let ended = tokio::time::timeout(Duration::from_secs(10), responses.message()).await;
+    assert!(
+        matches!(ended, Ok(Err(_)) | Ok(Ok(None))),
+        "stream ended: {ended:?}"
+    );
+    drop(tx);
+}
+
+#[test]
+fn health_fails_without_a_server() {
+    // Bind and release a port so that nothing listens on it.
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let status = Command::new(BIN)
+        .args([
+            "health",
+            "--addr",
+            &format!("127.0.0.1:{port}"),
+            "--timeout",
+            "2s",
+        ])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .status()
+        .unwrap();
+    assert!(!status.success());
+}
+
+#[test]
+fn flags_env_and_file_configure_the_server() {
+    let dir = std::env::temp_dir().join(format!("skyhold-shutdown-test-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("serve.toml");
+    std::fs::write(&file, "addr = \"127.0.0.1:1\"\nmax_sessions = 2\n").unwrap();
+    // The flag overrides the file's unusable address; the env sets JSON logs.
+    let mut child = Command::new(BIN)
+        .args([
+            "serve",
+            "--config",
+            file.to_str().unwrap(),
+            "--addr",
+            "127.0.0.1:0",
+        ])
+        .env("SKYHOLD_LOG_FORMAT", "json")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut line = String::new();
+    BufReader::new(child.stdout.take().unwrap())
+        .read_line(&mut line)
+        .unwrap();
+    assert!(
+        line.starts_with("skyhold listening on 127.0.0.1:"),
+        "{line:?}"
+    );
+    Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .unwrap();
+    let output = child.wait_with_output().unwrap();
+    assert!(output.status.success());
+    let stderr = String::from_utf8(output.stderr).unwrap();
+    let first = stderr.lines().next().expect("a log line");
+    let record: serde_json::Value = serde_json::from_str(first).expect("JSON log lines");
+    assert!(record.get("level").is_some(), "{first}");
+    assert!(
+        stderr.contains("max_sessions: 2"),
+        "the file's max_sessions is used: {stderr}"
+    );
+    std::fs::remove_dir_all(dir).ok();
+}
