@@ -2,6 +2,7 @@
 #   make test    everything that needs only cargo and python3
 #   make ci      format, lint and contract checks, then `make test`
 #   make serve   run the server on 127.0.0.1:50051 (ARGS="--addr ..." to change)
+#   make bench   reproduce docs/benchmarks.md (JSON in target/bench/)
 #
 # Everything shares one release build in target/: clippy, the Rust tests, the
 # binary the tests start and the server the Python tests start.
@@ -13,7 +14,7 @@ TOOLS := target/tools
 BUF_VERSION := 1.76.0
 BUF := $(TOOLS)/node_modules/.bin/buf
 
-.PHONY: all build test rust-test python-test ci fmt-check clippy buf-lint buf-breaking serve
+.PHONY: all build test rust-test python-test ci fmt-check clippy buf-lint buf-breaking serve bench
 
 all: build
 
@@ -66,3 +67,7 @@ buf-breaking: $(BUF)
 
 serve:
 	$(CARGO) run --release -- serve $(ARGS)
+
+# BENCH_DURATION=2 or BENCH_ONLY="stream batch" to narrow it.
+bench:
+	scripts/bench.sh

@@ -32,5 +32,6 @@ pub mod proto {
     pub use v1::*;
 
     /// Encoded descriptor set of every proto file, for server reflection.
-    pub const FILE_DESCRIPTOR_SET: &[u8] = tonic::include_file_descriptor_set!("skyhold_descriptor");
+    pub const FILE_DESCRIPTOR_SET: &[u8] =
+        tonic::include_file_descriptor_set!("skyhold_descriptor");
 }

@@ -8,6 +8,7 @@
 //!   for t >= 10 s, and bounded (by the drift itself) on the clipped one;
 //! - max tracking error after 5 s at most half that of `backstepping` and of
 //!   `cascade` on the same run.
+//!
 //! Without a gyro: the run completes, the fault is reported unobservable and
 //! the tracking error stays within the drift plus 0.6 deg. The `paper` preset
 //! (Table 2) flies and its numbers are printed as they are.
@@ -23,6 +24,11 @@ fn fly(kind: ControllerKind, preset_name: &str, scenario: &Scenario, seed: u64) 
     sim::run(scenario, &config, &Airframe::aerosonde(), seed)
         .expect("valid run")
         .summary
+}
+
+/// `value <= bound`, false for NaN (a value over an empty window fails).
+fn within(value: f64, bound: f64) -> bool {
+    value <= bound
 }
 
 fn per_axis(a: &Axes) -> [(&'static str, f64); 3] {
@@ -71,12 +77,12 @@ fn default_composite_meets_the_acceptance_over_eight_seeds() {
             fail("the fault is reported unobservable with a gyro".into());
         }
         for (axis, e) in per_axis(&c.max_abs_tracking_error_deg_after_5s) {
-            if !(e <= 0.5) {
+            if !within(e, 0.5) {
                 fail(format!("{axis} tracking error after 5 s {e:.3} deg > 0.5"));
             }
         }
         for (axis, e) in per_axis(&c.observer_error_deg_at_2s) {
-            if !(e <= 0.5) {
+            if !within(e, 0.5) {
                 fail(format!("{axis} observer error at 2 s {e:.3} deg > 0.5"));
             }
         }
@@ -106,7 +112,7 @@ fn default_composite_meets_the_acceptance_over_eight_seeds() {
             } else {
                 0.5
             };
-            if !(e <= bound) {
+            if !within(e, bound) {
                 fail(format!(
                     "{axis} fault estimate error after 10 s {e:.3} deg > {bound:.2} (clipped share {:.2})",
                     clipped[i].1
@@ -131,11 +137,14 @@ fn without_gyro_the_fault_is_unobservable_and_the_error_stays_within_the_drift()
     for seed in SEEDS {
         let c = fly(ControllerKind::Composite, "default", &scenario, seed);
         println!("{}", serde_json::to_string(&c).unwrap());
-        if c.lost_control || (c.completed_s - scenario.duration).abs() > 1e-9 {
+        if c.lost_control {
             failures.push(format!(
-                "seed {seed}: did not complete: {:?}",
+                "seed {seed}: lost control: {:?}",
                 c.lost_control_reason
             ));
+        }
+        if (c.completed_s - scenario.duration).abs() > 1e-9 {
+            failures.push(format!("seed {seed}: ended at {:.2} s", c.completed_s));
         }
         if c.fault_observable {
             failures.push(format!(
@@ -143,7 +152,7 @@ fn without_gyro_the_fault_is_unobservable_and_the_error_stays_within_the_drift()
             ));
         }
         for (axis, e) in per_axis(&c.max_tracking_error_minus_drift_deg_after_5s) {
-            if !(e <= 0.6) {
+            if !within(e, 0.6) {
                 failures.push(format!(
                     "seed {seed}: {axis} tracking error exceeds the drift by {e:.3} deg > 0.6"
                 ));

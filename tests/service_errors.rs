@@ -342,6 +342,60 @@ async fn unknown_session_is_not_found_on_every_rpc() {
 }
 
 #[tokio::test]
+async fn an_empty_session_id_is_invalid_on_every_rpc() {
+    let server = TestServer::start().await;
+    let mut client = server.client().await;
+    let statuses = [
+        client
+            .get_session(proto::GetSessionRequest::default())
+            .await
+            .unwrap_err(),
+        client
+            .reset_session(proto::ResetSessionRequest::default())
+            .await
+            .unwrap_err(),
+        client
+            .delete_session(proto::DeleteSessionRequest::default())
+            .await
+            .unwrap_err(),
+        client.step(step_request("", 1)).await.unwrap_err(),
+    ];
+    for status in &statuses {
+        assert_eq!(status.code(), Code::InvalidArgument, "{status:?}");
+        assert_eq!(violated_fields(status), ["session_id"], "{status:?}");
+    }
+    server.stop().await;
+}
+
+#[tokio::test]
+async fn a_batch_past_the_limit_is_invalid_on_steps() {
+    let server = TestServer::start().await;
+    let mut client = server.client().await;
+    create(&mut client, "b", ControllerKind::Composite).await;
+    let steps = (1..=skyhold::service::MAX_BATCH_STEPS as u64 + 1)
+        .map(|k| step_request("b", k))
+        .collect();
+    let status = client
+        .step_batch(proto::StepBatchRequest { steps })
+        .await
+        .unwrap_err();
+    assert_eq!(status.code(), Code::InvalidArgument);
+    assert_eq!(violated_fields(&status), ["steps"]);
+    // Nothing was stepped.
+    let info = client
+        .get_session(proto::GetSessionRequest {
+            session_id: "b".into(),
+        })
+        .await
+        .unwrap()
+        .into_inner()
+        .session
+        .unwrap();
+    assert_eq!(info.step_count, 0);
+    server.stop().await;
+}
+
+#[tokio::test]
 async fn duplicate_id_is_already_exists_and_keeps_the_first_session() {
     let server = TestServer::start().await;
     let mut client = server.client().await;

@@ -78,14 +78,12 @@ impl CpuSnapshot {
         let mut threads = HashMap::new();
         if let Ok(entries) = fs::read_dir("/proc/self/task") {
             for entry in entries.flatten() {
-                if let Some(tid) = entry
+                let tid = entry
                     .file_name()
                     .to_str()
-                    .and_then(|s| s.parse::<u32>().ok())
-                {
-                    if let Some(thread) = read_thread(tid) {
-                        threads.insert(tid, thread);
-                    }
+                    .and_then(|s| s.parse::<u32>().ok());
+                if let Some((tid, thread)) = tid.and_then(|tid| Some((tid, read_thread(tid)?))) {
+                    threads.insert(tid, thread);
                 }
             }
         }

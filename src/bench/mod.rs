@@ -88,13 +88,12 @@ pub fn kind_name(kind: ControllerKind) -> &'static str {
 /// Runs every mode of `config`, one after another, and returns their records
 /// with the ratios to their echo twins filled in.
 pub fn run(config: &BenchConfig) -> Result<Vec<Record>, BenchError> {
-    let mut servers = match config.address {
-        Some(_) => None,
-        None => Some(InProcess::new(config.server_threads)?),
-    };
-    let control_addr = match (config.address, servers.as_mut()) {
-        (Some(addr), _) => addr,
-        (None, Some(servers)) => {
+    // The echo server always runs in-process; the control server unless
+    // `--address` names one.
+    let mut servers = InProcess::new(config.server_threads)?;
+    let control_addr = match config.address {
+        Some(addr) => addr,
+        None => {
             let needed = config
                 .modes
                 .iter()
@@ -103,7 +102,6 @@ pub fn run(config: &BenchConfig) -> Result<Vec<Record>, BenchError> {
                 .unwrap_or(1);
             servers.start_control(needed + 1)?
         }
-        (None, None) => unreachable!("servers exist when no address is given"),
     };
     let client = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(config.client_threads.max(1))
@@ -122,7 +120,7 @@ pub fn run(config: &BenchConfig) -> Result<Vec<Record>, BenchError> {
         for (run, &mode) in config.modes.iter().enumerate() {
             let record = match mode {
                 Mode::Memory => {
-                    if servers.is_none() {
+                    if config.address.is_some() {
                         return Err(
                             "--mode memory reads this process's RSS, so it needs the in-process \
                                     server (leave out --address)"
@@ -154,9 +152,6 @@ pub fn run(config: &BenchConfig) -> Result<Vec<Record>, BenchError> {
                 }
                 Mode::Echo(form) => {
                     if echo.is_none() {
-                        let servers = servers
-                            .as_mut()
-                            .ok_or("the echo modes need the in-process echo server")?;
                         let template = probe_response(&control[0], config).await?;
                         let addr = servers.start_echo(template)?;
                         echo = Some(connect(addr, config.connections).await?);
@@ -234,7 +229,8 @@ async fn load_run(
         warmup: config.warmup,
         duration: config.duration,
     };
-    let in_process = config.address.is_none();
+    // The echo server is always in-process; the control server only without --address.
+    let in_process = service == Service::Echo || config.address.is_none();
     let (cpu_tx, cpu_rx) = tokio::sync::oneshot::channel::<CpuUsage>();
     let (window_tx, window_rx) = tokio::sync::oneshot::channel::<load::Window>();
     // The CPU is sampled at the edges of the measured window, not around setup.

@@ -47,7 +47,8 @@ pub struct BenchArgs {
     #[arg(long, default_value_t = 1000)]
     pub batch_size: usize,
     /// Target an external control server instead of starting one in-process
-    /// (echo and memory modes still need the in-process servers).
+    /// (the echo floor still runs in-process, with a template response taken
+    /// from that server; the memory mode needs the in-process server).
     #[arg(long)]
     pub address: Option<SocketAddr>,
     /// Worker threads of the in-process servers.

@@ -4,7 +4,7 @@
 //! `SKYHOLD_*` environment variable, the `--config` TOML file, the built-in
 //! default (shown in `--help`).
 
-use std::io::Write;
+use std::io::{IsTerminal, Write};
 use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::time::Duration;
@@ -52,6 +52,10 @@ pub struct ServeArgs {
     /// How long open streams may go on after SIGTERM or SIGINT [default: 10s].
     #[arg(long, env = "SKYHOLD_GRACE_PERIOD", value_name = "DURATION", value_parser = parse_duration)]
     pub grace_period: Option<Duration>,
+    /// After SIGTERM or SIGINT, keep accepting calls this long with health
+    /// NOT_SERVING before refusing connections [default: 0s].
+    #[arg(long, env = "SKYHOLD_DRAIN_DELAY", value_name = "DURATION", value_parser = parse_duration)]
+    pub drain_delay: Option<Duration>,
     /// Log line format, on stderr [default: text].
     #[arg(long, env = "SKYHOLD_LOG_FORMAT", value_enum)]
     pub log_format: Option<LogFormat>,
@@ -72,6 +76,7 @@ struct FileSettings {
     concurrency_limit: Option<usize>,
     max_message_size: Option<usize>,
     grace_period: Option<String>,
+    drain_delay: Option<String>,
     log_format: Option<LogFormat>,
     log_level: Option<String>,
 }
@@ -159,6 +164,10 @@ impl ServeArgs {
                 .grace_period
                 .or(file_duration("grace_period", file.grace_period)?)
                 .unwrap_or(defaults.grace_period),
+            drain_delay: self
+                .drain_delay
+                .or(file_duration("drain_delay", file.drain_delay)?)
+                .unwrap_or(defaults.drain_delay),
             ..defaults
         };
         if server.max_sessions == 0 || server.concurrency_limit == 0 || server.max_message_size == 0
@@ -191,8 +200,10 @@ impl ServeArgs {
 fn init_logging(format: LogFormat, filter: &str) -> Result<(), String> {
     let filter = tracing_subscriber::EnvFilter::try_new(filter)
         .map_err(|e| format!("--log-level {filter:?}: {e}"))?;
+    // Colours only for a person at a terminal, never into log files.
     let builder = tracing_subscriber::fmt()
         .with_env_filter(filter)
+        .with_ansi(std::io::stderr().is_terminal())
         .with_writer(std::io::stderr);
     let result = match format {
         LogFormat::Text => builder.try_init(),

@@ -259,7 +259,12 @@ fn print_table(scenario: &Scenario, airframe: &Airframe, seeds: &[u64], rows: &[
         on(scenario.gust.enabled),
         on(scenario.noise.enabled)
     );
-    println!("errors in deg as roll/pitch/yaw; settle in s after each gust edge (worst axis)");
+    println!(
+        "errors in deg as roll/pitch/yaw; d2 settle: s after each gust edge (worst axis, - = no estimate);"
+    );
+    println!(
+        "sat% of steps saturated; within: surfaces within limits; f.obs: fault observable; lost: lost control"
+    );
     println!();
     println!(
         "{:<13} {:>17} {:>17} {:>17} {:>17} {:>11} {:>6} {:>7} {:>5} {:>5}",
@@ -299,12 +304,19 @@ fn print_table(scenario: &Scenario, airframe: &Airframe, seeds: &[u64], rows: &[
     if let Some(c) = rows.iter().find(|s| s.controller == "composite") {
         let max = |a: &Axes| a.roll.max(a.pitch).max(a.yaw);
         for b in rows.iter().filter(|s| s.controller != "composite") {
-            println!(
-                "max error after 5 s, composite / {}: {:.3}",
-                b.controller,
-                max(&c.max_abs_tracking_error_deg_after_5s)
-                    / max(&b.max_abs_tracking_error_deg_after_5s)
-            );
+            let ratio = max(&c.max_abs_tracking_error_deg_after_5s)
+                / max(&b.max_abs_tracking_error_deg_after_5s);
+            if ratio.is_nan() {
+                println!(
+                    "max error after 5 s, composite / {}: undefined (a run ended before 5 s)",
+                    b.controller
+                );
+            } else {
+                println!(
+                    "max error after 5 s, composite / {}: {ratio:.3}",
+                    b.controller
+                );
+            }
         }
     }
 }

@@ -25,7 +25,11 @@ pub fn wrap_vector(v: Vector3<f64>) -> Vector3<f64> {
 
 fn guarded_cos(theta: f64) -> f64 {
     let c = theta.cos();
-    if c.abs() < MIN_COS_THETA { MIN_COS_THETA.copysign(c) } else { c }
+    if c.abs() < MIN_COS_THETA {
+        MIN_COS_THETA.copysign(c)
+    } else {
+        c
+    }
 }
 
 /// R(phi, theta): Euler rates = R * body rates.

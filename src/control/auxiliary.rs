@@ -23,7 +23,10 @@ pub struct Auxiliary {
 
 impl Default for Auxiliary {
     fn default() -> Self {
-        Self { zeta1: Vector3::zeros(), zeta2: Vector3::zeros() }
+        Self {
+            zeta1: Vector3::zeros(),
+            zeta2: Vector3::zeros(),
+        }
     }
 }
 
@@ -42,7 +45,8 @@ impl Auxiliary {
         let tau2 = Vector3::new(cfg.tau2.roll, cfg.tau2.pitch, cfg.tau2.yaw);
         // Decay discretised exactly, forcing held over the step.
         let z1 = tau1.map(|t| (-t * dt).exp()).component_mul(&self.zeta1) + g1 * self.zeta2 * dt;
-        let z2 = tau2.map(|t| (-t * dt).exp()).component_mul(&self.zeta2) + g_hat * (sat_u - u) * dt;
+        let z2 =
+            tau2.map(|t| (-t * dt).exp()).component_mul(&self.zeta2) + g_hat * (sat_u - u) * dt;
         self.zeta1 = z1.map(|z| z.clamp(-cfg.zeta1_limit, cfg.zeta1_limit));
         self.zeta2 = z2.map(|z| z.clamp(-cfg.zeta2_limit, cfg.zeta2_limit));
     }

@@ -29,7 +29,11 @@ pub struct BacksteppingState {
 
 impl Default for BacksteppingState {
     fn default() -> Self {
-        Self { attitude: Differentiator::default(), reference: Differentiator::default(), alpha: Differentiator::default() }
+        Self {
+            attitude: Differentiator::default(),
+            reference: Differentiator::default(),
+            alpha: Differentiator::default(),
+        }
     }
 }
 
@@ -52,9 +56,14 @@ impl BacksteppingState {
         let alpha = r_inv * (-axes(&cfg.ke1).component_mul(&tracking_error) + ref_rate);
         let alpha_dot = self.alpha.update(&alpha, bw, dt, false);
         let e2 = x2 - alpha;
-        let g = nominal_matrix(&cfg.effectiveness) * airspeed_scale(input.airspeed, cfg.trim_airspeed);
-        let v = -axes(&cfg.ke2).component_mul(&e2) - euler_kinematics(x1[0], x1[1]).transpose() * tracking_error + alpha_dot;
-        let u = g.try_inverse().map_or(Vector3::repeat(f64::NAN), |inv| inv * v);
+        let g =
+            nominal_matrix(&cfg.effectiveness) * airspeed_scale(input.airspeed, cfg.trim_airspeed);
+        let v = -axes(&cfg.ke2).component_mul(&e2)
+            - euler_kinematics(x1[0], x1[1]).transpose() * tracking_error
+            + alpha_dot;
+        let u = g
+            .try_inverse()
+            .map_or(Vector3::repeat(f64::NAN), |inv| inv * v);
         let (command, saturated) = saturate(&cfg.surfaces, &u);
         StepOutput {
             command,

@@ -40,7 +40,11 @@ pub struct CascadeState {
 
 impl Default for CascadeState {
     fn default() -> Self {
-        Self { attitude: Differentiator::default(), integrator: Vector3::zeros(), last_output: Vector3::zeros() }
+        Self {
+            attitude: Differentiator::default(),
+            integrator: Vector3::zeros(),
+            last_output: Vector3::zeros(),
+        }
     }
 }
 
@@ -49,27 +53,44 @@ impl CascadeState {
         let dt = input.dt;
         let y = input.attitude;
         let (phi, theta) = (y[0], y[1]);
-        let euler_rates = self.attitude.update(&y, cfg.derivative_filter_bandwidth, dt, true);
-        let omega = input.gyro.unwrap_or_else(|| euler_kinematics_inverse(phi, theta) * euler_rates);
+        let euler_rates = self
+            .attitude
+            .update(&y, cfg.derivative_filter_bandwidth, dt, true);
+        let omega = input
+            .gyro
+            .unwrap_or_else(|| euler_kinematics_inverse(phi, theta) * euler_rates);
         let v = input.airspeed.unwrap_or(cfg.trim_airspeed);
 
         let reference = input.reference;
         let phi_dot = wrap_angle(reference[0] - phi) / cfg.roll_time_constant;
         let theta_dot = wrap_angle(reference[1] - theta) / cfg.pitch_time_constant;
-        let mut psi_dot = phi.clamp(-MAX_COORDINATION_ROLL, MAX_COORDINATION_ROLL).tan() * theta.cos() * GRAVITY / v;
+        let mut psi_dot = phi
+            .clamp(-MAX_COORDINATION_ROLL, MAX_COORDINATION_ROLL)
+            .tan()
+            * theta.cos()
+            * GRAVITY
+            / v;
         if cfg.yaw_time_constant > 0.0 {
             psi_dot += wrap_angle(reference[2] - y[2]) / cfg.yaw_time_constant;
         }
         let (sp, cp) = phi.sin_cos();
         let (st, ct) = theta.sin_cos();
         let max_rates = axes(&cfg.max_rates);
-        let sp_raw = Vector3::new(phi_dot - st * psi_dot, cp * theta_dot + ct * sp * psi_dot, -sp * theta_dot + cp * ct * psi_dot);
+        let sp_raw = Vector3::new(
+            phi_dot - st * psi_dot,
+            cp * theta_dot + ct * sp * psi_dot,
+            -sp * theta_dot + cp * ct * psi_dot,
+        );
         let omega_sp = Vector3::from_fn(|i, _| sp_raw[i].clamp(-max_rates[i], max_rates[i]));
 
         let scaler = cfg.trim_airspeed / v;
         let loops: [&RateLoopAxis; 3] = [&cfg.roll, &cfg.pitch, &cfg.yaw];
         let signs = axes(&cfg.control_signs);
-        let limits = [cfg.surfaces.aileron, cfg.surfaces.elevator, cfg.surfaces.rudder];
+        let limits = [
+            cfg.surfaces.aileron,
+            cfg.surfaces.elevator,
+            cfg.surfaces.rudder,
+        ];
         let mut command = Vector3::zeros();
         let mut unsaturated = Vector3::zeros();
         let mut saturated = [false; 3];
@@ -80,13 +101,19 @@ impl CascadeState {
             let last = self.last_output[i];
             let pushing_out = (last >= 1.0 && e > 0.0) || (last <= -1.0 && e < 0.0);
             if !pushing_out {
-                self.integrator[i] = (self.integrator[i] + gains.i * e * dt).clamp(-gains.imax, gains.imax);
+                self.integrator[i] =
+                    (self.integrator[i] + gains.i * e * dt).clamp(-gains.imax, gains.imax);
             }
-            let n = (gains.p * e + self.integrator[i]) * scaler * scaler + gains.ff * scaler * omega_sp[i];
+            let n = (gains.p * e + self.integrator[i]) * scaler * scaler
+                + gains.ff * scaler * omega_sp[i];
             self.last_output[i] = n;
             let to_surface = |n: f64| {
                 let d = signs[i] * n;
-                if d >= 0.0 { d * limits[i].max } else { -d * limits[i].min }
+                if d >= 0.0 {
+                    d * limits[i].max
+                } else {
+                    -d * limits[i].min
+                }
             };
             unsaturated[i] = to_surface(n);
             command[i] = to_surface(n.clamp(-1.0, 1.0));

@@ -31,13 +31,21 @@ pub struct FirstOrderFilter {
 
 impl Default for FirstOrderFilter {
     fn default() -> Self {
-        Self { value: Vector3::zeros(), primed: false }
+        Self {
+            value: Vector3::zeros(),
+            primed: false,
+        }
     }
 }
 
 impl FirstOrderFilter {
     /// Filters `target` over `dt`; returns (value, derivative).
-    pub fn update(&mut self, target: &Vector3<f64>, time_constant: f64, dt: f64) -> (Vector3<f64>, Vector3<f64>) {
+    pub fn update(
+        &mut self,
+        target: &Vector3<f64>,
+        time_constant: f64,
+        dt: f64,
+    ) -> (Vector3<f64>, Vector3<f64>) {
         if !self.primed {
             self.value = *target;
             self.primed = true;
@@ -58,7 +66,11 @@ pub struct Differentiator {
 
 impl Default for Differentiator {
     fn default() -> Self {
-        Self { value: Vector3::zeros(), rate: Vector3::zeros(), primed: false }
+        Self {
+            value: Vector3::zeros(),
+            rate: Vector3::zeros(),
+            primed: false,
+        }
     }
 }
 
@@ -73,7 +85,13 @@ impl Differentiator {
 
     /// Filters `r` over `dt` and returns the estimated rate. `wrap_yaw`
     /// treats component 2 as an angle.
-    pub fn update(&mut self, r: &Vector3<f64>, bandwidth: f64, dt: f64, wrap_yaw: bool) -> Vector3<f64> {
+    pub fn update(
+        &mut self,
+        r: &Vector3<f64>,
+        bandwidth: f64,
+        dt: f64,
+        wrap_yaw: bool,
+    ) -> Vector3<f64> {
         if !self.primed {
             self.set(r, &Vector3::zeros());
             return self.rate;
@@ -88,7 +106,11 @@ impl Differentiator {
             let c = v0 + bandwidth * e0;
             let e = (e0 + c * dt) * decay;
             self.rate[i] = (v0 - bandwidth * c * dt) * decay;
-            self.value[i] = if wrap_yaw && i == 2 { wrap_angle(r[i] + e) } else { r[i] + e };
+            self.value[i] = if wrap_yaw && i == 2 {
+                wrap_angle(r[i] + e)
+            } else {
+                r[i] + e
+            };
         }
         self.rate
     }
@@ -106,7 +128,10 @@ mod tests {
             let t = n as f64 * 0.01;
             rate = d.update(&Vector3::new(0.5 * t, -0.2 * t, 0.1 * t), 20.0, 0.01, true);
         }
-        assert!((rate - Vector3::new(0.5, -0.2, 0.1)).norm() < 1e-9, "{rate}");
+        assert!(
+            (rate - Vector3::new(0.5, -0.2, 0.1)).norm() < 1e-9,
+            "{rate}"
+        );
     }
 
     #[test]

@@ -23,21 +23,29 @@ use serde::{Deserialize, Serialize};
 use super::angles::{euler_kinematics, euler_kinematics_inverse, wrap_angle, wrap_vector};
 use super::auxiliary::Auxiliary;
 use super::command_filter::{Differentiator, FirstOrderFilter};
-use super::config::{CompositeConfig, KinematicsConfig, KinematicsMode, SensorRange, SurfaceLimits};
+use super::config::{
+    CompositeConfig, KinematicsConfig, KinematicsMode, SensorRange, SurfaceLimits,
+};
 use super::disturbance_observer::DisturbanceObserver;
-use super::effectiveness::{airspeed_scale, Effectiveness};
+use super::effectiveness::{Effectiveness, airspeed_scale};
 use super::fault_observer::FaultObserver;
-use super::rbf::{bases, RbfNetworks};
-use super::state_observer::{axes, ObserverDrive, StateObserver};
+use super::rbf::{RbfNetworks, bases};
+use super::state_observer::{ObserverDrive, StateObserver, axes};
 use super::{Estimates, StepInput, StepOutput};
 
 /// g1 and its inverse at the attitude estimate.
 pub fn kinematics(cfg: &KinematicsConfig, x1: &Vector3<f64>) -> (Matrix3<f64>, Matrix3<f64>) {
     match cfg.mode {
-        KinematicsMode::Euler => (euler_kinematics(x1[0], x1[1]), euler_kinematics_inverse(x1[0], x1[1])),
+        KinematicsMode::Euler => (
+            euler_kinematics(x1[0], x1[1]),
+            euler_kinematics_inverse(x1[0], x1[1]),
+        ),
         KinematicsMode::Constant => {
             let b = axes(&cfg.b1);
-            (Matrix3::from_diagonal(&b), Matrix3::from_diagonal(&b.map(|v| 1.0 / v)))
+            (
+                Matrix3::from_diagonal(&b),
+                Matrix3::from_diagonal(&b.map(|v| 1.0 / v)),
+            )
         }
     }
 }
@@ -53,20 +61,47 @@ pub fn saturate(limits: &SurfaceLimits, u: &Vector3<f64>) -> (Vector3<f64>, [boo
 /// clipped sensor reports its bound exactly).
 pub fn in_range(range: &SensorRange, y: &Vector3<f64>) -> [bool; 3] {
     let check = |r: Option<super::config::Range>, v: f64| r.is_none_or(|r| v > r.min && v < r.max);
-    [check(range.roll, y[0]), check(range.pitch, y[1]), check(range.yaw, y[2])]
+    [
+        check(range.roll, y[0]),
+        check(range.pitch, y[1]),
+        check(range.yaw, y[2]),
+    ]
 }
 
 /// The injection error `ytil = y - s_hat - x1_hat` (yaw wrapped). A clipped
 /// channel says only that the true value is beyond its bound: it corrects
 /// the estimate one-sidedly, when the estimate is on the wrong side of the
 /// bound, and not at all otherwise (the estimate is then predicted only).
-pub fn innovation(range: &SensorRange, y: &Vector3<f64>, s_hat: &Vector3<f64>, x1_hat: &Vector3<f64>) -> Vector3<f64> {
+///
+/// With a gyro the prediction is accurate while clipped and the frozen fault
+/// estimate would bias the bound, so a clipped channel is gated off entirely
+/// (`one_sided = false`); without one, prediction alone drifts and the
+/// one-sided bound is all there is.
+pub fn innovation(
+    range: &SensorRange,
+    y: &Vector3<f64>,
+    s_hat: &Vector3<f64>,
+    x1_hat: &Vector3<f64>,
+    one_sided: bool,
+) -> Vector3<f64> {
     let ranges = [range.roll, range.pitch, range.yaw];
     Vector3::from_fn(|i, _| {
         let e = wrap_angle(y[i] - s_hat[i] - x1_hat[i]);
         match ranges[i] {
-            Some(r) if y[i] >= r.max => e.max(0.0),
-            Some(r) if y[i] <= r.min => e.min(0.0),
+            Some(r) if y[i] >= r.max => {
+                if one_sided {
+                    e.max(0.0)
+                } else {
+                    0.0
+                }
+            }
+            Some(r) if y[i] <= r.min => {
+                if one_sided {
+                    e.min(0.0)
+                } else {
+                    0.0
+                }
+            }
             _ => e,
         }
     })
@@ -81,8 +116,6 @@ pub struct CompositeState {
     pub fault: FaultObserver,
     pub kinematic_do: DisturbanceObserver,
     pub dynamic_do: DisturbanceObserver,
-    /// Whether the dynamic observer's last sample came from the gyro.
-    pub dynamic_do_on_gyro: bool,
     pub auxiliary: Auxiliary,
     pub alpha: FirstOrderFilter,
     pub reference: Differentiator,
@@ -105,7 +138,6 @@ impl CompositeState {
             fault: FaultObserver::default(),
             kinematic_do: DisturbanceObserver::default(),
             dynamic_do: DisturbanceObserver::default(),
-            dynamic_do_on_gyro: false,
             auxiliary: Auxiliary::default(),
             alpha: FirstOrderFilter::default(),
             reference: Differentiator::default(),
@@ -138,7 +170,7 @@ impl CompositeState {
         let s_hat = self.fault.estimate;
         let x1_prev = self.observer.x1_hat;
         let x2_prev = self.observer.x2_hat;
-        let ytil = innovation(&cfg.sensor_range, &y, &s_hat, &x1_prev);
+        let ytil = innovation(&cfg.sensor_range, &y, &s_hat, &x1_prev, gyro.is_none());
         let (g1_prev, _) = kinematics(&cfg.kinematics, &x1_prev);
         let g_prev = self.effectiveness.current(scale);
         let control = g_prev * self.sat_u;
@@ -160,20 +192,32 @@ impl CompositeState {
 
         if cfg.disturbance.kinematic_enabled {
             // The measured attitude where the sensor is in range, the estimate where it clips.
-            let x1_meas = Vector3::from_fn(|i, _| if gate[i] { wrap_angle(y[i] - s_hat[i]) } else { x1_hat[i] });
+            let x1_meas = Vector3::from_fn(|i, _| {
+                if gate[i] {
+                    wrap_angle(y[i] - s_hat[i])
+                } else {
+                    x1_hat[i]
+                }
+            });
             let m1 = g1_prev * x2_prev + self.nn1;
-            self.kinematic_do.update(&axes(&cfg.disturbance.k1), &x1_meas, &m1, dt, true);
-        }
-        let on_gyro = gyro.is_some();
-        if on_gyro != self.dynamic_do_on_gyro {
-            self.dynamic_do.unprime();
-            self.dynamic_do_on_gyro = on_gyro;
+            self.kinematic_do
+                .update(&axes(&cfg.disturbance.k1), &x1_meas, &m1, dt, true);
         }
         let m2 = control + self.nn2;
-        self.dynamic_do.update(&axes(&cfg.disturbance.k2), if std::env::var("NDO_GYRO").is_ok() { gyro.unwrap_or(&x2_hat) } else { &x2_hat }, &m2, dt, false);
+        // Without a gyro the observer and this NDO form s^3 + C1 s^2 + C2 s + K2 C2
+        // per axis, stable only if K2 < C1 (Routh): the gain is capped at C1 / 2 then.
+        let k2 = axes(&cfg.disturbance.k2);
+        let k2 = if gyro.is_some() {
+            k2
+        } else {
+            k2.zip_map(&axes(&cfg.observer.c1), |k, c| k.min(0.5 * c))
+        };
+        self.dynamic_do.update(&k2, &x2_hat, &m2, dt, false);
 
-        self.effectiveness.adapt(&cfg.effectiveness, &self.e2, &self.sat_u, scale, dt);
-        self.auxiliary.update(&cfg.auxiliary, &g1_prev, &g_prev, &self.u, &self.sat_u, dt);
+        self.effectiveness
+            .adapt(&cfg.effectiveness, &self.e2, &self.sat_u, scale, dt);
+        self.auxiliary
+            .update(&cfg.auxiliary, &g1_prev, &g_prev, &self.u, &self.sat_u, dt);
 
         // The NN terms at the new estimates, adapted on this step's errors.
         let phi = bases(&cfg.rbf, &x1_hat, &x2_hat);
@@ -189,7 +233,12 @@ impl CompositeState {
                 self.reference.set(&reference, &rates);
                 rates
             }
-            None => self.reference.update(&reference, cfg.tracking.reference_filter_bandwidth, dt, true),
+            None => self.reference.update(
+                &reference,
+                cfg.tracking.reference_filter_bandwidth,
+                dt,
+                true,
+            ),
         };
 
         // Command-filtered backstepping.
@@ -203,19 +252,32 @@ impl CompositeState {
         let e1 = tracking_error - zeta1;
         let (g1, g1_inv) = kinematics(&cfg.kinematics, &x1_hat);
         let alpha0 = g1_inv
-            * (-axes(&cfg.tracking.ke1).component_mul(&e1) - nn1 - d1_hat - c1.component_mul(&ytil) + ref_rate
+            * (-axes(&cfg.tracking.ke1).component_mul(&e1)
+                - nn1
+                - d1_hat
+                - c1.component_mul(&ytil)
+                + ref_rate
                 - axes(&cfg.auxiliary.tau1).component_mul(&zeta1));
-        let (alpha, alpha_dot) = self.alpha.update(&alpha0, cfg.tracking.filter_time_constant, dt);
+        let (alpha, alpha_dot) = self
+            .alpha
+            .update(&alpha0, cfg.tracking.filter_time_constant, dt);
         let e2 = x2_hat - alpha - zeta2;
-        let gyro_term = gyro.map_or(Vector3::zeros(), |w| axes(&cfg.observer.gyro_gain).component_mul(&(w - x2_hat)));
-        let v = -axes(&cfg.tracking.ke2).component_mul(&e2) - g1.transpose() * e1 - nn2 - d2_hat
+        let gyro_term = gyro.map_or(Vector3::zeros(), |w| {
+            axes(&cfg.observer.gyro_gain).component_mul(&(w - x2_hat))
+        });
+        let v = -axes(&cfg.tracking.ke2).component_mul(&e2)
+            - g1.transpose() * e1
+            - nn2
+            - d2_hat
             - c2.component_mul(&ytil)
             - gyro_term
             + alpha_dot
             - axes(&cfg.auxiliary.tau2).component_mul(&zeta2);
         let g_hat = self.effectiveness.current(scale);
         // Projection keeps G_hat invertible; a NaN here is caught by the caller's finiteness check.
-        let u = g_hat.try_inverse().map_or(Vector3::repeat(f64::NAN), |inv| inv * v);
+        let u = g_hat
+            .try_inverse()
+            .map_or(Vector3::repeat(f64::NAN), |inv| inv * v);
         let (sat_u, saturated) = saturate(&cfg.surfaces, &u);
 
         self.u = u;

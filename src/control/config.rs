@@ -267,5 +267,9 @@ pub struct CascadeConfig {
 }
 
 fn unit_signs() -> Axes {
-    Axes { roll: 1.0, pitch: 1.0, yaw: 1.0 }
+    Axes {
+        roll: 1.0,
+        pitch: 1.0,
+        yaw: 1.0,
+    }
 }

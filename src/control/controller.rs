@@ -41,15 +41,32 @@ pub enum Controller {
 
 fn output_is_finite(o: &StepOutput) -> bool {
     let e = &o.estimates;
-    o.command.iter().chain(o.unsaturated.iter()).chain(o.tracking_error.iter()).all(|v| v.is_finite())
-        && [e.attitude, e.rates, e.sensor_fault, e.kinematic_disturbance, e.dynamic_disturbance, e.zeta1, e.zeta2]
-            .iter()
-            .all(|v| v.iter().all(|x| x.is_finite()))
+    o.command
+        .iter()
+        .chain(o.unsaturated.iter())
+        .chain(o.tracking_error.iter())
+        .all(|v| v.is_finite())
+        && [
+            e.attitude,
+            e.rates,
+            e.sensor_fault,
+            e.kinematic_disturbance,
+            e.dynamic_disturbance,
+            e.zeta1,
+            e.zeta2,
+        ]
+        .iter()
+        .all(|v| v.iter().all(|x| x.is_finite()))
         && e.effectiveness.iter().all(|v| v.is_finite())
 }
 
 /// Runs `advance` on a copy of `state` and commits it only if the output is finite.
-fn commit<S: Copy, C>(state: &mut S, cfg: &C, input: &StepInput, advance: fn(&mut S, &C, &StepInput) -> StepOutput) -> crate::Result<StepOutput> {
+fn commit<S: Copy, C>(
+    state: &mut S,
+    cfg: &C,
+    input: &StepInput,
+    advance: fn(&mut S, &C, &StepInput) -> StepOutput,
+) -> crate::Result<StepOutput> {
     let mut next = *state;
     let out = advance(&mut next, cfg, input);
     if !output_is_finite(&out) {
@@ -75,8 +92,14 @@ impl Controller {
                 let state = CompositeState::new(c);
                 Controller::Composite(Composite { config, state })
             }
-            ControllerConfig::Backstepping(_) => Controller::Backstepping(Backstepping { config, state: BacksteppingState::default() }),
-            ControllerConfig::Cascade(_) => Controller::Cascade(Cascade { config, state: CascadeState::default() }),
+            ControllerConfig::Backstepping(_) => Controller::Backstepping(Backstepping {
+                config,
+                state: BacksteppingState::default(),
+            }),
+            ControllerConfig::Cascade(_) => Controller::Cascade(Cascade {
+                config,
+                state: CascadeState::default(),
+            }),
         })
     }
 
@@ -116,15 +139,18 @@ impl Controller {
         self.validate_input(input)?;
         // The config variant always matches the controller variant (set in `new`).
         match self {
-            Controller::Composite(Composite { config: ControllerConfig::Composite(cfg), state }) => {
-                commit(state, cfg, input, CompositeState::advance)
-            }
-            Controller::Backstepping(Backstepping { config: ControllerConfig::Backstepping(cfg), state }) => {
-                commit(state, cfg, input, BacksteppingState::advance)
-            }
-            Controller::Cascade(Cascade { config: ControllerConfig::Cascade(cfg), state }) => {
-                commit(state, cfg, input, CascadeState::advance)
-            }
+            Controller::Composite(Composite {
+                config: ControllerConfig::Composite(cfg),
+                state,
+            }) => commit(state, cfg, input, CompositeState::advance),
+            Controller::Backstepping(Backstepping {
+                config: ControllerConfig::Backstepping(cfg),
+                state,
+            }) => commit(state, cfg, input, BacksteppingState::advance),
+            Controller::Cascade(Cascade {
+                config: ControllerConfig::Cascade(cfg),
+                state,
+            }) => commit(state, cfg, input, CascadeState::advance),
             _ => unreachable!("a controller is always built with a configuration of its own kind"),
         }
     }

@@ -12,8 +12,14 @@
 //! naively, underestimates a constant d by several percent at K dt = 0.3).
 //!
 //! Channel 1 (kinematic): x = attitude, m = g1 x2_hat + A1 W1^T phi.
-//! Channel 2 (dynamic):   x = gyro rates (x2_hat without gyro),
-//!                        m = G_hat sat(u) + A2 W2^T phi.
+//! Channel 2 (dynamic):   x = x2_hat, m = G_hat sat(u) + A2 W2^T phi.
+//!   Since x2_hat' = m + d2_hat + C2 ytil + L (w - x2_hat), this is
+//!   d2_hat' = K2 (C2 ytil + L (w - x2_hat)): the gyro enters through the
+//!   observer, a second-order filter of its derivative. Differencing the raw
+//!   gyro instead passes its noise at K2 times the rate (about 0.06 rad/s^2
+//!   rms for 0.002 rad/s noise at K2 = 30 and 100 Hz).
+//!   Without a gyro the loop is third order, s^3 + C1 s^2 + C2 s + K2 C2
+//!   per axis, stable only if C1 > K2.
 //! An NN term and a disturbance in the same channel cannot be told apart,
 //! so `d_hat` is the lumped residual: disturbance plus whatever of the true
 //! model the NN and G_hat do not yet explain.
@@ -34,20 +40,26 @@ pub struct DisturbanceObserver {
 
 impl Default for DisturbanceObserver {
     fn default() -> Self {
-        Self { estimate: Vector3::zeros(), last: Vector3::zeros(), primed: false }
+        Self {
+            estimate: Vector3::zeros(),
+            last: Vector3::zeros(),
+            primed: false,
+        }
     }
 }
 
 impl DisturbanceObserver {
-    /// Forgets the previous sample (the channel's source changed), keeping the estimate.
-    pub fn unprime(&mut self) {
-        self.primed = false;
-    }
-
     /// One step with the new channel state `x`, the model terms `m` that
     /// acted over the step, and per-axis gains `k`. `wrap_yaw` wraps the
     /// yaw difference (attitude channel).
-    pub fn update(&mut self, k: &Vector3<f64>, x: &Vector3<f64>, m: &Vector3<f64>, dt: f64, wrap_yaw: bool) {
+    pub fn update(
+        &mut self,
+        k: &Vector3<f64>,
+        x: &Vector3<f64>,
+        m: &Vector3<f64>,
+        dt: f64,
+        wrap_yaw: bool,
+    ) {
         if self.primed {
             let mut dx = x - self.last;
             if wrap_yaw {

@@ -23,9 +23,15 @@ use super::config::{EffectivenessConfig, EffectivenessMatrix};
 /// N as a matrix: rows p, q, r; columns aileron, elevator, rudder.
 pub fn nominal_matrix(m: &EffectivenessMatrix) -> Matrix3<f64> {
     Matrix3::new(
-        m.p.aileron, m.p.elevator, m.p.rudder,
-        m.q.aileron, m.q.elevator, m.q.rudder,
-        m.r.aileron, m.r.elevator, m.r.rudder,
+        m.p.aileron,
+        m.p.elevator,
+        m.p.rudder,
+        m.q.aileron,
+        m.q.elevator,
+        m.q.rudder,
+        m.r.aileron,
+        m.r.elevator,
+        m.r.rudder,
     )
 }
 
@@ -42,7 +48,9 @@ pub struct Effectiveness {
 
 impl Effectiveness {
     pub fn new(cfg: &EffectivenessConfig) -> Self {
-        Self { at_trim: nominal_matrix(&cfg.nominal) }
+        Self {
+            at_trim: nominal_matrix(&cfg.nominal),
+        }
     }
 
     /// G_hat at the given dynamic-pressure scale.
@@ -50,7 +58,14 @@ impl Effectiveness {
         self.at_trim * scale
     }
 
-    pub fn adapt(&mut self, cfg: &EffectivenessConfig, e2: &Vector3<f64>, sat_u: &Vector3<f64>, scale: f64, dt: f64) {
+    pub fn adapt(
+        &mut self,
+        cfg: &EffectivenessConfig,
+        e2: &Vector3<f64>,
+        sat_u: &Vector3<f64>,
+        scale: f64,
+        dt: f64,
+    ) {
         if !cfg.adaptation_enabled || cfg.gamma == 0.0 {
             return;
         }

@@ -44,7 +44,14 @@ pub struct FaultObserver {
 
 impl Default for FaultObserver {
     fn default() -> Self {
-        Self { estimate: Vector3::zeros(), reference: Vector3::zeros(), last_gyro: Vector3::zeros(), referenced: false, window_left: 0.0, window_samples: 0.0 }
+        Self {
+            estimate: Vector3::zeros(),
+            reference: Vector3::zeros(),
+            last_gyro: Vector3::zeros(),
+            referenced: false,
+            window_left: 0.0,
+            window_samples: 0.0,
+        }
     }
 }
 
@@ -90,7 +97,8 @@ impl FaultObserver {
             self.window_samples += 1.0;
             for i in 0..3 {
                 if in_range[i] {
-                    self.reference[i] += wrap_angle(y[i] - self.estimate[i] - self.reference[i]) / self.window_samples;
+                    self.reference[i] += wrap_angle(y[i] - self.estimate[i] - self.reference[i])
+                        / self.window_samples;
                 }
             }
             self.reference[2] = wrap_angle(self.reference[2]);
@@ -110,7 +118,8 @@ impl FaultObserver {
             let err = wrap_angle(y[i] - self.reference[i] - self.estimate[i]);
             // The linear part is discretised exactly so any dt keeps it stable.
             let s = self.estimate[i];
-            self.estimate[i] = s + (1.0 - (-k * dt).exp()) * err + dt * (eta * (err / eps).tanh() - iota[i] * s);
+            self.estimate[i] =
+                s + (1.0 - (-k * dt).exp()) * err + dt * (eta * (err / eps).tanh() - iota[i] * s);
         }
         true
     }

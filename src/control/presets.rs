@@ -35,15 +35,30 @@ fn same(v: f64) -> Axes {
 }
 
 fn symmetric(limit: f64) -> Range {
-    Range { min: -limit, max: limit }
+    Range {
+        min: -limit,
+        max: limit,
+    }
 }
 
 /// Aerosonde nominal G at 25 m/s (derivation above).
 pub fn aerosonde_effectiveness() -> EffectivenessMatrix {
     EffectivenessMatrix {
-        p: SurfaceRow { aileron: 130.8837, elevator: 0.0, rudder: -1.7964 },
-        q: SurfaceRow { aileron: 0.0, elevator: -36.1124, rudder: 0.0 },
-        r: SurfaceRow { aileron: 5.0117, elevator: 0.0, rudder: -24.8813 },
+        p: SurfaceRow {
+            aileron: 130.8837,
+            elevator: 0.0,
+            rudder: -1.7964,
+        },
+        q: SurfaceRow {
+            aileron: 0.0,
+            elevator: -36.1124,
+            rudder: 0.0,
+        },
+        r: SurfaceRow {
+            aileron: 5.0117,
+            elevator: 0.0,
+            rudder: -24.8813,
+        },
     }
 }
 
@@ -51,12 +66,20 @@ pub const AEROSONDE_TRIM_AIRSPEED: f64 = 25.0;
 
 /// Aileron and elevator +/-25 deg, rudder +/-30 deg.
 pub fn default_surfaces() -> SurfaceLimits {
-    SurfaceLimits { aileron: symmetric(25.0 * DEG), elevator: symmetric(25.0 * DEG), rudder: symmetric(30.0 * DEG) }
+    SurfaceLimits {
+        aileron: symmetric(25.0 * DEG),
+        elevator: symmetric(25.0 * DEG),
+        rudder: symmetric(30.0 * DEG),
+    }
 }
 
 /// The paper scenario's attitude sensor: roll +/-22 deg, pitch +/-20 deg, yaw unbounded.
 pub fn default_sensor_range() -> SensorRange {
-    SensorRange { roll: Some(symmetric(22.0 * DEG)), pitch: Some(symmetric(20.0 * DEG)), yaw: None }
+    SensorRange {
+        roll: Some(symmetric(22.0 * DEG)),
+        pitch: Some(symmetric(20.0 * DEG)),
+        yaw: None,
+    }
 }
 
 /// The shipped composite configuration, tuned on the paper scenario
@@ -66,8 +89,17 @@ pub fn composite_default() -> CompositeConfig {
         surfaces: default_surfaces(),
         sensor_range: default_sensor_range(),
         max_dt: 0.1,
-        kinematics: KinematicsConfig { mode: KinematicsMode::Euler, b1: same(2.0) },
-        observer: StateObserverConfig { a1: same(0.0), a2: same(1.0), c1: same(4.0), c2: same(4.0), gyro_gain: same(50.0) },
+        kinematics: KinematicsConfig {
+            mode: KinematicsMode::Euler,
+            b1: same(2.0),
+        },
+        observer: StateObserverConfig {
+            a1: same(0.0),
+            a2: same(1.0),
+            c1: same(4.0),
+            c2: same(4.0),
+            gyro_gain: same(50.0),
+        },
         rbf: RbfConfig {
             attitude_centres: 7,
             rate_centres: 7,
@@ -80,9 +112,24 @@ pub fn composite_default() -> CompositeConfig {
             sigma2: 0.1,
             weight_limit: 5.0,
         },
-        fault: FaultObserverConfig { iota: same(0.01), eta: same(0.0), epsilon: same(0.01), rate: same(10.0), reference_window: 2.0 },
-        disturbance: DisturbanceObserverConfig { kinematic_enabled: false, k1: same(10.0), k2: same(30.0) },
-        auxiliary: AuxiliaryConfig { tau1: same(0.5), tau2: same(0.3), zeta1_limit: 0.5, zeta2_limit: 3.0 },
+        fault: FaultObserverConfig {
+            iota: same(0.01),
+            eta: same(0.0),
+            epsilon: same(0.01),
+            rate: same(10.0),
+            reference_window: 2.0,
+        },
+        disturbance: DisturbanceObserverConfig {
+            kinematic_enabled: false,
+            k1: same(10.0),
+            k2: same(30.0),
+        },
+        auxiliary: AuxiliaryConfig {
+            tau1: same(5.0),
+            tau2: same(5.0),
+            zeta1_limit: 0.5,
+            zeta2_limit: 3.0,
+        },
         tracking: TrackingConfig {
             ke1: same(5.0),
             ke2: same(10.0),
@@ -105,7 +152,10 @@ pub fn composite_default() -> CompositeConfig {
 /// docs/controller.md).
 pub fn composite_paper() -> CompositeConfig {
     let mut c = composite_default();
-    c.kinematics = KinematicsConfig { mode: KinematicsMode::Constant, b1: same(2.0) };
+    c.kinematics = KinematicsConfig {
+        mode: KinematicsMode::Constant,
+        b1: same(2.0),
+    };
     c.observer.a1 = same(0.2);
     c.observer.a2 = same(0.2);
     c.observer.c1 = same(0.5);
@@ -114,7 +164,11 @@ pub fn composite_paper() -> CompositeConfig {
     c.fault.epsilon = same(0.01);
     // The paper's fault law has a unit gain on the residual (`+ xi_hat - iota_hat`).
     c.fault.rate = same(1.0);
-    c.disturbance = DisturbanceObserverConfig { kinematic_enabled: true, k1: same(10.0), k2: same(12.0) };
+    c.disturbance = DisturbanceObserverConfig {
+        kinematic_enabled: true,
+        k1: same(10.0),
+        k2: same(12.0),
+    };
     c.tracking.ke1 = same(10.0);
     c.tracking.ke2 = same(2.0);
     c.auxiliary.tau1 = same(0.5);
@@ -145,9 +199,24 @@ pub fn cascade_default() -> CascadeConfig {
         roll_time_constant: 0.4,
         pitch_time_constant: 0.4,
         max_rates: axes(70.0 * DEG, 60.0 * DEG, 50.0 * DEG),
-        roll: RateLoopAxis { p: 0.05, i: 0.1, imax: 0.2, ff: 0.5 },
-        pitch: RateLoopAxis { p: 0.08, i: 0.1, imax: 0.4, ff: 0.5 },
-        yaw: RateLoopAxis { p: 0.05, i: 0.1, imax: 0.2, ff: 0.3 },
+        roll: RateLoopAxis {
+            p: 0.05,
+            i: 0.1,
+            imax: 0.2,
+            ff: 0.5,
+        },
+        pitch: RateLoopAxis {
+            p: 0.08,
+            i: 0.1,
+            imax: 0.4,
+            ff: 0.5,
+        },
+        yaw: RateLoopAxis {
+            p: 0.05,
+            i: 0.1,
+            imax: 0.2,
+            ff: 0.3,
+        },
         trim_airspeed: AEROSONDE_TRIM_AIRSPEED,
         derivative_filter_bandwidth: 30.0,
         // Aerosonde: aileron rolls right, elevator pitches down, rudder yaws left.
@@ -159,13 +228,24 @@ pub fn cascade_default() -> CascadeConfig {
 /// A named configuration: `default` for every kind, `paper` for composite.
 pub fn preset(kind: ControllerKind, name: &str) -> crate::Result<ControllerConfig> {
     match (kind, name) {
-        (ControllerKind::Composite, "default") => Ok(ControllerConfig::Composite(composite_default())),
+        (ControllerKind::Composite, "default") => {
+            Ok(ControllerConfig::Composite(composite_default()))
+        }
         (ControllerKind::Composite, "paper") => Ok(ControllerConfig::Composite(composite_paper())),
-        (ControllerKind::Backstepping, "default") => Ok(ControllerConfig::Backstepping(backstepping_default())),
+        (ControllerKind::Backstepping, "default") => {
+            Ok(ControllerConfig::Backstepping(backstepping_default()))
+        }
         (ControllerKind::Cascade, "default") => Ok(ControllerConfig::Cascade(cascade_default())),
         _ => Err(crate::Error::invalid(
             "preset",
-            format!("unknown preset {name:?} for {kind:?}; known: default{}", if kind == ControllerKind::Composite { ", paper" } else { "" }),
+            format!(
+                "unknown preset {name:?} for {kind:?}; known: default{}",
+                if kind == ControllerKind::Composite {
+                    ", paper"
+                } else {
+                    ""
+                }
+            ),
         )),
     }
 }

@@ -36,7 +36,11 @@ pub struct AxisBases {
 }
 
 fn centre(k: usize, n: usize) -> f64 {
-    if n <= 1 { 0.0 } else { -1.0 + 2.0 * k as f64 / (n - 1) as f64 }
+    if n <= 1 {
+        0.0
+    } else {
+        -1.0 + 2.0 * k as f64 / (n - 1) as f64
+    }
 }
 
 fn gaussians(z: f64, n: usize, inv_b2: f64, out: &mut [f64; MAX_GRID]) {
@@ -51,7 +55,10 @@ pub fn bases(cfg: &RbfConfig, x1: &Vector3<f64>, x2: &Vector3<f64>) -> AxisBases
     let n1 = cfg.attitude_centres as usize;
     let n2 = cfg.rate_centres as usize;
     let inv_b2 = 1.0 / (cfg.width * cfg.width);
-    let mut out = AxisBases { phi: [Basis::zeros(); 3], active: n1 * n2 };
+    let mut out = AxisBases {
+        phi: [Basis::zeros(); 3],
+        active: n1 * n2,
+    };
     let mut g1 = [0.0; MAX_GRID];
     let mut g2 = [0.0; MAX_GRID];
     for axis in 0..3 {
@@ -76,7 +83,10 @@ pub struct RbfNetworks {
 
 impl Default for RbfNetworks {
     fn default() -> Self {
-        Self { w1: Weights::zeros(), w2: Weights::zeros() }
+        Self {
+            w1: Weights::zeros(),
+            w2: Weights::zeros(),
+        }
     }
 }
 
@@ -87,7 +97,15 @@ fn output(w: &Weights, b: &AxisBases) -> Vector3<f64> {
     })
 }
 
-fn adapt(w: &mut Weights, b: &AxisBases, err: &Vector3<f64>, gamma: f64, sigma: f64, limit: f64, dt: f64) {
+fn adapt(
+    w: &mut Weights,
+    b: &AxisBases,
+    err: &Vector3<f64>,
+    gamma: f64,
+    sigma: f64,
+    limit: f64,
+    dt: f64,
+) {
     for axis in 0..3 {
         for j in 0..b.active {
             let wij = w[(j, axis)];
@@ -111,8 +129,31 @@ impl RbfNetworks {
     }
 
     /// One Euler step of both adaptive laws.
-    pub fn adapt(&mut self, cfg: &RbfConfig, b: &AxisBases, err1: &Vector3<f64>, err2: &Vector3<f64>, dt: f64) {
-        adapt(&mut self.w1, b, err1, cfg.gamma1, cfg.sigma1, cfg.weight_limit, dt);
-        adapt(&mut self.w2, b, err2, cfg.gamma2, cfg.sigma2, cfg.weight_limit, dt);
+    pub fn adapt(
+        &mut self,
+        cfg: &RbfConfig,
+        b: &AxisBases,
+        err1: &Vector3<f64>,
+        err2: &Vector3<f64>,
+        dt: f64,
+    ) {
+        adapt(
+            &mut self.w1,
+            b,
+            err1,
+            cfg.gamma1,
+            cfg.sigma1,
+            cfg.weight_limit,
+            dt,
+        );
+        adapt(
+            &mut self.w2,
+            b,
+            err2,
+            cfg.gamma2,
+            cfg.sigma2,
+            cfg.weight_limit,
+            dt,
+        );
     }
 }

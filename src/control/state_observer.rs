@@ -3,7 +3,8 @@
 //!     y_c   = y - s_hat
 //!     ytil  = wrap(y_c - x1_hat) on channels in range; on a clipped channel
 //!             only its one-sided part (max(ytil, 0) at the upper bound,
-//!             min(ytil, 0) at the lower): the bound says the truth is beyond it
+//!             min(ytil, 0) at the lower) without a gyro, nothing with one
+//!             (see `composite::innovation`)
 //!     x1_hat' = A1 W1^T phi + g1(x1_hat) x2_hat + d1_hat + C1 ytil
 //!     x2_hat' = A2 W2^T phi + G_hat sat(u) + d2_hat + C2 ytil + L (w - x2_hat)
 //!
@@ -48,15 +49,20 @@ pub struct StateObserver {
 
 impl Default for StateObserver {
     fn default() -> Self {
-        Self { x1_hat: Vector3::zeros(), x2_hat: Vector3::zeros() }
+        Self {
+            x1_hat: Vector3::zeros(),
+            x2_hat: Vector3::zeros(),
+        }
     }
 }
 
 impl StateObserver {
     pub fn update(&mut self, cfg: &StateObserverConfig, drive: &ObserverDrive<'_>, dt: f64) {
         let x1_rate = drive.g1 * self.x2_hat + drive.nn1 + drive.d1_hat;
-        let x2_rate = drive.nn2 + drive.control + drive.d2_hat + axes(&cfg.c2).component_mul(drive.ytil);
-        let mut x1 = self.x1_hat + x1_rate * dt + exact_gain(&axes(&cfg.c1), dt).component_mul(drive.ytil);
+        let x2_rate =
+            drive.nn2 + drive.control + drive.d2_hat + axes(&cfg.c2).component_mul(drive.ytil);
+        let mut x1 =
+            self.x1_hat + x1_rate * dt + exact_gain(&axes(&cfg.c1), dt).component_mul(drive.ytil);
         x1[2] = wrap_angle(x1[2]);
         let mut x2 = self.x2_hat + x2_rate * dt;
         if let Some(w) = drive.gyro {

@@ -5,10 +5,10 @@
 
 use nalgebra::Vector3;
 
+use super::StepInput;
 use super::config::*;
 use super::effectiveness::nominal_matrix;
 use super::rbf::MAX_GRID;
-use super::StepInput;
 use crate::FieldViolation;
 
 #[derive(Default)]
@@ -17,7 +17,11 @@ struct Checker {
 }
 
 fn join(prefix: &str, name: &str) -> String {
-    if prefix.is_empty() { name.to_string() } else { format!("{prefix}.{name}") }
+    if prefix.is_empty() {
+        name.to_string()
+    } else {
+        format!("{prefix}.{name}")
+    }
 }
 
 impl Checker {
@@ -53,19 +57,33 @@ impl Checker {
     }
 
     fn range(&mut self, prefix: &str, r: &Range) -> bool {
-        let ok = self.finite(&join(prefix, "min"), r.min) & self.finite(&join(prefix, "max"), r.max);
+        let ok =
+            self.finite(&join(prefix, "min"), r.min) & self.finite(&join(prefix, "max"), r.max);
         if ok && r.min >= r.max {
-            self.fail(join(prefix, "max"), format!("must exceed min ({} >= {})", r.min, r.max));
+            self.fail(
+                join(prefix, "max"),
+                format!("must exceed min ({} >= {})", r.min, r.max),
+            );
             return false;
         }
         ok
     }
 
     fn surfaces(&mut self, prefix: &str, s: &SurfaceLimits) {
-        for (name, r) in [("aileron", &s.aileron), ("elevator", &s.elevator), ("rudder", &s.rudder)] {
+        for (name, r) in [
+            ("aileron", &s.aileron),
+            ("elevator", &s.elevator),
+            ("rudder", &s.rudder),
+        ] {
             let path = join(prefix, name);
             if self.range(&path, r) && (r.min >= 0.0 || r.max <= 0.0) {
-                self.fail(path, format!("must contain zero deflection strictly inside, got [{}, {}]", r.min, r.max));
+                self.fail(
+                    path,
+                    format!(
+                        "must contain zero deflection strictly inside, got [{}, {}]",
+                        r.min, r.max
+                    ),
+                );
             }
         }
     }
@@ -73,14 +91,22 @@ impl Checker {
     fn effectiveness(&mut self, prefix: &str, m: &EffectivenessMatrix) {
         let mut all_finite = true;
         for (row, r) in [("p", &m.p), ("q", &m.q), ("r", &m.r)] {
-            for (col, v) in [("aileron", r.aileron), ("elevator", r.elevator), ("rudder", r.rudder)] {
+            for (col, v) in [
+                ("aileron", r.aileron),
+                ("elevator", r.elevator),
+                ("rudder", r.rudder),
+            ] {
                 all_finite &= self.finite(&join(prefix, &format!("{row}.{col}")), v);
             }
         }
         if !all_finite {
             return;
         }
-        for (path, v) in [("p.aileron", m.p.aileron), ("q.elevator", m.q.elevator), ("r.rudder", m.r.rudder)] {
+        for (path, v) in [
+            ("p.aileron", m.p.aileron),
+            ("q.elevator", m.q.elevator),
+            ("r.rudder", m.r.rudder),
+        ] {
             if v == 0.0 {
                 self.fail(join(prefix, path), "diagonal entry must be non-zero");
             }
@@ -88,18 +114,29 @@ impl Checker {
         let g = nominal_matrix(m);
         let scale: f64 = (0..3).map(|i| g.row(i).norm()).product();
         if scale > 0.0 && g.determinant().abs() <= 1e-6 * scale {
-            self.fail(prefix, "matrix must be invertible (its determinant is zero relative to its rows)");
+            self.fail(
+                prefix,
+                "matrix must be invertible (its determinant is zero relative to its rows)",
+            );
         }
     }
 
     fn done(self) -> crate::Result<()> {
-        if self.violations.is_empty() { Ok(()) } else { Err(crate::Error::InvalidArgument(self.violations)) }
+        if self.violations.is_empty() {
+            Ok(())
+        } else {
+            Err(crate::Error::InvalidArgument(self.violations))
+        }
     }
 }
 
 fn composite(c: &mut Checker, cfg: &CompositeConfig) {
     c.surfaces("surfaces", &cfg.surfaces);
-    for (name, r) in [("roll", &cfg.sensor_range.roll), ("pitch", &cfg.sensor_range.pitch), ("yaw", &cfg.sensor_range.yaw)] {
+    for (name, r) in [
+        ("roll", &cfg.sensor_range.roll),
+        ("pitch", &cfg.sensor_range.pitch),
+        ("yaw", &cfg.sensor_range.yaw),
+    ] {
         if let Some(r) = r {
             c.range(&join("sensor_range", name), r);
         }
@@ -113,7 +150,10 @@ fn composite(c: &mut Checker, cfg: &CompositeConfig) {
     c.axes("observer.c2", &o.c2, Checker::non_negative);
     c.axes("observer.gyro_gain", &o.gyro_gain, Checker::non_negative);
     let r = &cfg.rbf;
-    for (name, n) in [("rbf.attitude_centres", r.attitude_centres), ("rbf.rate_centres", r.rate_centres)] {
+    for (name, n) in [
+        ("rbf.attitude_centres", r.attitude_centres),
+        ("rbf.rate_centres", r.rate_centres),
+    ] {
         if n == 0 || n as usize > MAX_GRID {
             c.fail(name, format!("must be in 1..={MAX_GRID}, got {n}"));
         }
@@ -139,8 +179,14 @@ fn composite(c: &mut Checker, cfg: &CompositeConfig) {
     c.positive("auxiliary.zeta2_limit", cfg.auxiliary.zeta2_limit);
     c.axes("tracking.ke1", &cfg.tracking.ke1, Checker::positive);
     c.axes("tracking.ke2", &cfg.tracking.ke2, Checker::positive);
-    c.positive("tracking.filter_time_constant", cfg.tracking.filter_time_constant);
-    c.positive("tracking.reference_filter_bandwidth", cfg.tracking.reference_filter_bandwidth);
+    c.positive(
+        "tracking.filter_time_constant",
+        cfg.tracking.filter_time_constant,
+    );
+    c.positive(
+        "tracking.reference_filter_bandwidth",
+        cfg.tracking.reference_filter_bandwidth,
+    );
     let e = &cfg.effectiveness;
     c.effectiveness("effectiveness.nominal", &e.nominal);
     c.positive("effectiveness.trim_airspeed", e.trim_airspeed);
@@ -148,10 +194,19 @@ fn composite(c: &mut Checker, cfg: &CompositeConfig) {
     c.positive("effectiveness.min_scale", e.min_scale);
     if c.finite("effectiveness.max_scale", e.max_scale) && e.min_scale.is_finite() {
         if e.min_scale > 1.0 {
-            c.fail("effectiveness.min_scale", format!("must be <= 1 so the nominal matrix is admissible, got {}", e.min_scale));
+            c.fail(
+                "effectiveness.min_scale",
+                format!(
+                    "must be <= 1 so the nominal matrix is admissible, got {}",
+                    e.min_scale
+                ),
+            );
         }
         if e.max_scale < 1.0 || e.max_scale <= e.min_scale {
-            c.fail("effectiveness.max_scale", format!("must be >= 1 and exceed min_scale, got {}", e.max_scale));
+            c.fail(
+                "effectiveness.max_scale",
+                format!("must be >= 1 and exceed min_scale, got {}", e.max_scale),
+            );
         }
     }
 }
@@ -163,7 +218,10 @@ fn backstepping(c: &mut Checker, cfg: &BacksteppingConfig) {
     c.axes("ke2", &cfg.ke2, Checker::positive);
     c.effectiveness("effectiveness", &cfg.effectiveness);
     c.positive("trim_airspeed", cfg.trim_airspeed);
-    c.positive("derivative_filter_bandwidth", cfg.derivative_filter_bandwidth);
+    c.positive(
+        "derivative_filter_bandwidth",
+        cfg.derivative_filter_bandwidth,
+    );
 }
 
 fn cascade(c: &mut Checker, cfg: &CascadeConfig) {
@@ -172,14 +230,21 @@ fn cascade(c: &mut Checker, cfg: &CascadeConfig) {
     c.positive("roll_time_constant", cfg.roll_time_constant);
     c.positive("pitch_time_constant", cfg.pitch_time_constant);
     c.axes("max_rates", &cfg.max_rates, Checker::positive);
-    for (name, a) in [("roll", &cfg.roll), ("pitch", &cfg.pitch), ("yaw", &cfg.yaw)] {
+    for (name, a) in [
+        ("roll", &cfg.roll),
+        ("pitch", &cfg.pitch),
+        ("yaw", &cfg.yaw),
+    ] {
         c.non_negative(&join(name, "p"), a.p);
         c.non_negative(&join(name, "i"), a.i);
         c.non_negative(&join(name, "imax"), a.imax);
         c.non_negative(&join(name, "ff"), a.ff);
     }
     c.positive("trim_airspeed", cfg.trim_airspeed);
-    c.positive("derivative_filter_bandwidth", cfg.derivative_filter_bandwidth);
+    c.positive(
+        "derivative_filter_bandwidth",
+        cfg.derivative_filter_bandwidth,
+    );
     c.axes("control_signs", &cfg.control_signs, |c, path, v| {
         if v != 1.0 && v != -1.0 {
             c.fail(path, format!("must be 1 or -1, got {v}"));
@@ -221,7 +286,10 @@ impl ControllerConfig {
 fn vector(c: &mut Checker, prefix: &str, names: [&str; 3], v: &Vector3<f64>) {
     for i in 0..3 {
         if !v[i].is_finite() {
-            c.fail(join(prefix, names[i]), format!("must be finite, got {}", v[i]));
+            c.fail(
+                join(prefix, names[i]),
+                format!("must be finite, got {}", v[i]),
+            );
         }
     }
 }
@@ -233,7 +301,10 @@ const RATES: [&str; 3] = ["p", "q", "r"];
 pub fn validate_input(input: &StepInput, max_dt: f64) -> crate::Result<()> {
     let mut c = Checker::default();
     if !input.dt.is_finite() || input.dt <= 0.0 || input.dt > max_dt {
-        c.fail("dt", format!("must be in (0, {max_dt}] s, got {}", input.dt));
+        c.fail(
+            "dt",
+            format!("must be in (0, {max_dt}] s, got {}", input.dt),
+        );
     }
     vector(&mut c, "attitude", ANGLES, &input.attitude);
     if let Some(g) = &input.gyro {

@@ -21,6 +21,10 @@ use crate::{Error, FieldViolation};
 /// buffer stops reading requests, so a stream never queues unbounded work.
 const STREAM_BUFFER: usize = 64;
 
+/// Most steps in one batch: enough for a large swarm, small enough that one
+/// request cannot hold the session locks for long.
+pub const MAX_BATCH_STEPS: usize = 10_000;
+
 #[derive(Clone)]
 pub struct ControlService {
     store: Arc<SessionStore>,
@@ -56,8 +60,20 @@ impl ControlService {
     /// Steps every session of a batch, in request order. A session named
     /// twice is stepped once: its later occurrences are answered with an
     /// INVALID_ARGUMENT error and change nothing.
-    fn step_batch(&self, batch: proto::StepBatchRequest) -> proto::StepBatchResponse {
+    fn step_batch(
+        &self,
+        batch: proto::StepBatchRequest,
+    ) -> Result<proto::StepBatchResponse, Error> {
         use step_batch_result::Result as Item;
+        if batch.steps.len() > MAX_BATCH_STEPS {
+            return Err(Error::invalid(
+                "steps",
+                format!(
+                    "{} steps; a batch holds at most {MAX_BATCH_STEPS}",
+                    batch.steps.len()
+                ),
+            ));
+        }
         let first_of = {
             let mut first: HashMap<&str, usize> = HashMap::with_capacity(batch.steps.len());
             batch
@@ -100,16 +116,17 @@ impl ControlService {
                 }
             })
             .collect();
-        proto::StepBatchResponse { results }
+        Ok(proto::StepBatchResponse { results })
     }
 }
 
 /// Reads requests and answers each in order through a bounded channel, on a
 /// task of its own so the stream keeps going while the handler has returned.
+/// An `Err` answer ends the stream with that status.
 fn spawn_lockstep<Req, Resp>(
     mut inbound: Streaming<Req>,
     span: tracing::Span,
-    mut answer: impl FnMut(Req) -> Resp + Send + 'static,
+    mut answer: impl FnMut(Req) -> Result<Resp, Status> + Send + 'static,
 ) -> ReceiverStream<Result<Resp, Status>>
 where
     Req: Send + 'static,
@@ -121,7 +138,9 @@ where
             loop {
                 match inbound.message().await {
                     Ok(Some(req)) => {
-                        if tx.send(Ok(answer(req))).await.is_err() {
+                        let answer = answer(req);
+                        let last = answer.is_err();
+                        if tx.send(answer).await.is_err() || last {
                             break;
                         }
                     }
@@ -262,7 +281,7 @@ impl ControlServiceRpc for ControlService {
         let service = self.clone();
         let span = info_span!("StepStream");
         let stream = spawn_lockstep(request.into_inner(), span, move |item| {
-            service.step_stream_item(item)
+            Ok(service.step_stream_item(item))
         });
         Ok(Response::new(stream))
     }
@@ -273,7 +292,7 @@ impl ControlServiceRpc for ControlService {
     ) -> Result<Response<proto::StepBatchResponse>, Status> {
         let batch = request.into_inner();
         let _span = debug_span!("StepBatch", steps = batch.steps.len()).entered();
-        Ok(Response::new(self.step_batch(batch)))
+        Ok(Response::new(self.step_batch(batch)?))
     }
 
     type StepBatchStreamStream = ReceiverStream<Result<proto::StepBatchStreamResponse, Status>>;
@@ -289,9 +308,13 @@ impl ControlServiceRpc for ControlService {
             span,
             move |item: proto::StepBatchStreamRequest| {
                 let batch = item.batch.unwrap_or_default();
-                proto::StepBatchStreamResponse {
-                    batch: Some(service.step_batch(batch)),
-                }
+                Ok(proto::StepBatchStreamResponse {
+                    batch: Some(
+                        service
+                            .step_batch(batch)
+                            .map_err(|e| Status::from(prefix_fields(e, "batch")))?,
+                    ),
+                })
             },
         );
         Ok(Response::new(stream))

@@ -7,5 +7,5 @@ pub mod server;
 pub mod status;
 
 pub use auth::Authenticator;
-pub use control_service::ControlService;
+pub use control_service::{ControlService, MAX_BATCH_STEPS};
 pub use server::{ServerOptions, serve, shutdown_signal};

@@ -36,6 +36,10 @@ pub struct ServerOptions {
     pub max_message_size: usize,
     /// How long open streams may go on after a shutdown signal.
     pub grace_period: Duration,
+    /// How long the server keeps accepting calls after a shutdown signal
+    /// while health already answers NOT_SERVING, so that probes and load
+    /// balancers can see it drain before connections are refused.
+    pub drain_delay: Duration,
     /// HTTP/2 keepalive ping interval and the time to wait for its ack.
     pub keepalive_interval: Duration,
     pub keepalive_timeout: Duration,
@@ -50,6 +54,7 @@ impl Default for ServerOptions {
             concurrency_limit: 1024,
             max_message_size: 16 * 1024 * 1024,
             grace_period: Duration::from_secs(10),
+            drain_delay: Duration::ZERO,
             keepalive_interval: Duration::from_secs(30),
             keepalive_timeout: Duration::from_secs(10),
         }
@@ -120,6 +125,12 @@ pub async fn serve(
             tracing::info!(grace_period = ?options.grace_period, "draining: NOT_SERVING, open streams may finish");
             health.set_not_serving::<ControlServiceServer<ControlService>>().await;
             health.set_service_status("", ServingStatus::NotServing).await;
+            if !options.drain_delay.is_zero() {
+                // Still serving (NOT_SERVING on health) until the delay ends.
+                if let Ok(result) = tokio::time::timeout(options.drain_delay, &mut server).await {
+                    return result.map_err(ServeError::from);
+                }
+            }
             drain_tx.send(()).ok();
             match tokio::time::timeout(options.grace_period, &mut server).await {
                 Ok(result) => result.map_err(ServeError::from),

@@ -130,6 +130,7 @@ impl SessionStore {
 
     /// Runs `f` on the session under its lock.
     fn with<T>(&self, id: &str, f: impl FnOnce(&mut Session) -> T) -> Result<T> {
+        require_id(id)?;
         match self.sessions.get(id) {
             Some(entry) => Ok(f(&mut lock(entry.value()))),
             None => Err(Error::SessionNotFound(id.to_owned())),
@@ -159,6 +160,7 @@ impl SessionStore {
     }
 
     pub fn delete(&self, id: &str) -> Result<()> {
+        require_id(id)?;
         match self.sessions.remove(id) {
             Some((key, _)) => {
                 self.forget(&key);
@@ -262,6 +264,14 @@ impl SessionStore {
             }
         }))
     }
+}
+
+/// An empty id names no session: a malformed request, not an unknown session.
+fn require_id(id: &str) -> Result<()> {
+    if id.is_empty() {
+        return Err(Error::invalid("session_id", "required"));
+    }
+    Ok(())
 }
 
 #[cfg(test)]

@@ -62,7 +62,7 @@ impl Panel {
 
 /// Points kept per line: the lowest and highest of each of this many time
 /// buckets, so noise bands stay visible while the files stay small.
-const BUCKETS: usize = 500;
+const BUCKETS: usize = 300;
 
 fn line(
     label: impl Into<String>,
@@ -145,7 +145,7 @@ fn draw(path: &Path, title: &str, cols: usize, duration: f64, panels: &[Panel]) 
             .configure_mesh()
             .x_desc("t [s]")
             .y_desc(panel.unit)
-            .light_line_style(WHITE)
+            .max_light_lines(0)
             .draw()
             .map_err(other)?;
         for l in &panel.lines {
@@ -192,6 +192,8 @@ fn deg(v: &Vector3<f64>, i: usize) -> f64 {
 }
 
 /// Writes every figure into `dir`; returns the files written.
+// One index walks the axis names, the vectors' components and the limits together.
+#[allow(clippy::needless_range_loop)]
 pub fn write_all(dir: &Path, scenario: &Scenario, traces: &[&Trace]) -> io::Result<Vec<PathBuf>> {
     let d = scenario.duration;
     let mut files = Vec::new();
@@ -351,7 +353,9 @@ pub fn write_all(dir: &Path, scenario: &Scenario, traces: &[&Trace]) -> io::Resu
             aux.push(Panel::new(
                 format!("{} u - sat(u)", SURFACES[i]),
                 "deg",
-                vec![line("excess", LIMIT, false, s, |x| (x.output.unsaturated[i] - x.output.command[i]).to_degrees())],
+                vec![line("excess", LIMIT, false, s, |x| {
+                    (x.output.unsaturated[i] - x.output.command[i]).to_degrees()
+                })],
             ));
         }
         let path = dir.join(format!("auxiliary_{}.svg", t.controller));
