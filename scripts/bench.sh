@@ -53,6 +53,7 @@ if want open; then
 fi
 if want batch; then
     run batch_1000 --mode echo,batch --sessions 1000 --batch-size 1000
+    run batch_1000_commands --mode echo,batch --sessions 1000 --batch-size 1000 --view commands
     run batch_2x1000 --mode echo,batch --sessions 2000 --batch-size 1000 --server-threads 2
     run batch_1000_cascade --mode echo,batch --sessions 1000 --batch-size 1000 --controller cascade
 fi

@@ -5,7 +5,7 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use nalgebra::Vector3;
-use skyhold::control::{preset, Controller, ControllerKind, StepInput};
+use skyhold::control::{Controller, ControllerKind, StepInput, preset};
 
 struct Counting;
 
@@ -30,9 +30,9 @@ static GLOBAL: Counting = Counting;
 
 fn input(k: usize) -> StepInput {
     let t = k as f64 * 0.01;
-    let full = k % 2 == 0;
+    let full = k.is_multiple_of(2);
     StepInput {
-        dt: if k % 3 == 0 { 0.008 } else { 0.012 },
+        dt: if k.is_multiple_of(3) { 0.008 } else { 0.012 },
         attitude: Vector3::new(0.1 * t.sin(), 0.05 + 0.02 * t.cos(), 3.1 + 0.1 * t),
         gyro: full.then(|| Vector3::new(0.1 * t.cos(), -0.02 * t.sin(), 0.1)),
         airspeed: full.then_some(24.0),
@@ -44,7 +44,11 @@ fn input(k: usize) -> StepInput {
 // One test only: the counter is global, and parallel tests would pollute it.
 #[test]
 fn steps_allocate_nothing() {
-    for kind in [ControllerKind::Composite, ControllerKind::Backstepping, ControllerKind::Cascade] {
+    for kind in [
+        ControllerKind::Composite,
+        ControllerKind::Backstepping,
+        ControllerKind::Cascade,
+    ] {
         let mut controller = Controller::new(&preset(kind, "default").unwrap()).unwrap();
         let inputs: Vec<StepInput> = (0..500).map(input).collect();
         controller.step(&inputs[0]).unwrap();
@@ -55,6 +59,11 @@ fn steps_allocate_nothing() {
         }
         let after = ALLOCATIONS.load(Ordering::SeqCst);
         assert!(last.unwrap().command.iter().all(|u| u.is_finite()));
-        assert_eq!(after - before, 0, "{kind:?} allocated {} times in 499 steps", after - before);
+        assert_eq!(
+            after - before,
+            0,
+            "{kind:?} allocated {} times in 499 steps",
+            after - before
+        );
     }
 }

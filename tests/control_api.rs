@@ -2,8 +2,8 @@
 //! determinism, snapshots, presets and reset.
 
 use nalgebra::Vector3;
-use skyhold::control::{preset, Controller, ControllerConfig, ControllerKind, Range, StepInput};
 use skyhold::Error;
+use skyhold::control::{Controller, ControllerConfig, ControllerKind, Range, StepInput, preset};
 
 fn input(k: usize) -> StepInput {
     let t = k as f64 * 0.01;
@@ -25,7 +25,11 @@ fn fields(e: Error) -> Vec<String> {
 }
 
 fn all_kinds() -> [ControllerKind; 3] {
-    [ControllerKind::Composite, ControllerKind::Backstepping, ControllerKind::Cascade]
+    [
+        ControllerKind::Composite,
+        ControllerKind::Backstepping,
+        ControllerKind::Cascade,
+    ]
 }
 
 #[test]
@@ -35,21 +39,42 @@ fn presets_are_valid_and_unknown_names_are_rejected() {
         assert!(cfg.validate().is_empty(), "{kind:?}: {:?}", cfg.validate());
         assert_eq!(Controller::new(&cfg).unwrap().kind(), kind);
     }
-    assert!(preset(ControllerKind::Composite, "paper").unwrap().validate().is_empty());
-    assert_eq!(fields(preset(ControllerKind::Cascade, "paper").unwrap_err()), ["preset"]);
+    assert!(
+        preset(ControllerKind::Composite, "paper")
+            .unwrap()
+            .validate()
+            .is_empty()
+    );
+    assert_eq!(
+        fields(preset(ControllerKind::Cascade, "paper").unwrap_err()),
+        ["preset"]
+    );
 }
 
 #[test]
 fn config_validation_lists_every_violation_with_its_path() {
-    let ControllerConfig::Composite(mut c) = preset(ControllerKind::Composite, "default").unwrap() else { unreachable!() };
+    let ControllerConfig::Composite(mut c) = preset(ControllerKind::Composite, "default").unwrap()
+    else {
+        unreachable!()
+    };
     c.tracking.ke1.roll = -1.0;
     c.observer.c1.yaw = f64::NAN;
-    c.surfaces.rudder = Range { min: 0.3, max: -0.3 };
+    c.surfaces.rudder = Range {
+        min: 0.3,
+        max: -0.3,
+    };
     c.rbf.attitude_centres = 10;
     c.max_dt = 0.0;
     c.effectiveness.nominal.q.elevator = 0.0;
     let got = fields(Controller::new(&ControllerConfig::Composite(c)).unwrap_err());
-    for want in ["tracking.ke1.roll", "observer.c1.yaw", "surfaces.rudder.max", "rbf.attitude_centres", "max_dt", "effectiveness.nominal.q.elevator"] {
+    for want in [
+        "tracking.ke1.roll",
+        "observer.c1.yaw",
+        "surfaces.rudder.max",
+        "rbf.attitude_centres",
+        "max_dt",
+        "effectiveness.nominal.q.elevator",
+    ] {
         assert!(got.iter().any(|f| f == want), "missing {want} in {got:?}");
     }
 }
@@ -70,7 +95,18 @@ fn bad_inputs_name_their_fields_and_leave_the_state_unchanged() {
         bad.reference.z = f64::NAN;
         bad.reference_rates = Some(Vector3::new(0.0, f64::NAN, 0.0));
         let got = fields(c.step(&bad).unwrap_err());
-        assert_eq!(got, ["dt", "attitude.pitch", "gyro.q", "airspeed", "reference.yaw", "reference_rates.pitch"], "{kind:?}");
+        assert_eq!(
+            got,
+            [
+                "dt",
+                "attitude.pitch",
+                "gyro.q",
+                "airspeed",
+                "reference.yaw",
+                "reference_rates.pitch"
+            ],
+            "{kind:?}"
+        );
         assert_eq!(c, before, "{kind:?}: state changed on error");
         // A valid step after the error continues exactly as if it never happened.
         let mut twin = before.clone();
@@ -86,7 +122,10 @@ fn a_non_finite_result_is_an_error_and_commits_nothing() {
     let before = c.clone();
     let mut huge = input(1);
     huge.airspeed = Some(1e300); // (V / V_trim)^2 overflows
-    assert!(matches!(c.step(&huge), Err(Error::FailedPrecondition { .. })));
+    assert!(matches!(
+        c.step(&huge),
+        Err(Error::FailedPrecondition { .. })
+    ));
     assert_eq!(c, before);
 }
 
@@ -102,7 +141,10 @@ fn runs_are_deterministic_and_snapshots_resume_exactly() {
         let snapshot = serde_json::to_string(&a).unwrap();
         let mut restored: Controller = serde_json::from_str(&snapshot).unwrap();
         for k in 100..200 {
-            let (x, y) = (a.step(&input(k)).unwrap(), restored.step(&input(k)).unwrap());
+            let (x, y) = (
+                a.step(&input(k)).unwrap(),
+                restored.step(&input(k)).unwrap(),
+            );
             assert_eq!(x, y, "{kind:?} diverged after restore at step {k}");
         }
     }
@@ -130,7 +172,10 @@ fn yaw_wraps_through_the_discontinuity() {
     let mut c = Controller::new(&preset(ControllerKind::Composite, "default").unwrap()).unwrap();
     let out = c.step(&input(0)).unwrap();
     assert!(out.tracking_error.z.abs() < 0.2, "{}", out.tracking_error.z);
-    assert!(out.estimates.attitude.z > -std::f64::consts::PI && out.estimates.attitude.z <= std::f64::consts::PI);
+    assert!(
+        out.estimates.attitude.z > -std::f64::consts::PI
+            && out.estimates.attitude.z <= std::f64::consts::PI
+    );
 }
 
 #[test]
@@ -146,5 +191,6 @@ fn fault_observability_follows_the_gyro() {
 fn composite_state_fits_the_session_budget() {
     // 100,000 sessions in 1 GiB leaves about 10 KB each; the state stays well under it.
     let size = std::mem::size_of::<Controller>();
+    println!("Controller: {size} bytes");
     assert!(size <= 6 * 1024, "Controller is {size} bytes");
 }

@@ -7,7 +7,7 @@ use nalgebra::{Matrix3, Vector3};
 use skyhold::control::angles::euler_kinematics;
 use skyhold::control::effectiveness::nominal_matrix;
 use skyhold::control::presets::aerosonde_effectiveness;
-use skyhold::control::{preset, Controller, ControllerKind, StepInput, wrap_angle};
+use skyhold::control::{Controller, ControllerKind, StepInput, preset, wrap_angle};
 
 fn true_effectiveness() -> Matrix3<f64> {
     let mut g = nominal_matrix(&aerosonde_effectiveness()) * 0.8;
@@ -17,11 +17,19 @@ fn true_effectiveness() -> Matrix3<f64> {
 }
 
 fn disturbance(t: f64) -> Vector3<f64> {
-    Vector3::new(1.0 + 0.5 * (2.0 * t).sin(), -4.0 + 0.5 * (2.0 * t).cos(), 0.5 + 0.3 * t.sin())
+    Vector3::new(
+        1.0 + 0.5 * (2.0 * t).sin(),
+        -4.0 + 0.5 * (2.0 * t).cos(),
+        0.5 + 0.3 * t.sin(),
+    )
 }
 
 fn reference(t: f64) -> Vector3<f64> {
-    let s = if t < 1.0 { 0.0 } else { 1.0 - (-(t - 1.0) * 3.0).exp() };
+    let s = if t < 1.0 {
+        0.0
+    } else {
+        1.0 - (-(t - 1.0) * 3.0).exp()
+    };
     Vector3::new(0.3 * s, 0.05 + 0.08 * s, wrap_angle(3.0 + 0.5 * s)) // yaw crosses +/-pi
 }
 
@@ -35,7 +43,11 @@ fn fly(kind: ControllerKind, variable_dt: bool) -> f64 {
     let mut worst: f64 = 0.0;
     let mut k = 0;
     while t < 12.0 {
-        let dt = if variable_dt { [0.008, 0.01, 0.013][k % 3] } else { 0.01 };
+        let dt = if variable_dt {
+            [0.008, 0.01, 0.013][k % 3]
+        } else {
+            0.01
+        };
         k += 1;
         let out = controller
             .step(&StepInput {
@@ -66,13 +78,21 @@ fn fly(kind: ControllerKind, variable_dt: bool) -> f64 {
 #[test]
 fn composite_tracks_through_model_error_and_disturbance_with_gyro() {
     let worst = fly(ControllerKind::Composite, false);
-    assert!(worst < 0.5f64.to_radians(), "worst error {} deg", worst.to_degrees());
+    assert!(
+        worst < 0.5f64.to_radians(),
+        "worst error {} deg",
+        worst.to_degrees()
+    );
 }
 
 #[test]
 fn composite_tracks_with_varying_time_steps() {
     let worst = fly(ControllerKind::Composite, true);
-    assert!(worst < 0.5f64.to_radians(), "worst error {} deg", worst.to_degrees());
+    assert!(
+        worst < 0.5f64.to_radians(),
+        "worst error {} deg",
+        worst.to_degrees()
+    );
 }
 
 #[test]
@@ -81,7 +101,16 @@ fn baselines_stay_bounded_but_keep_an_offset() {
     // d / (Ke1 Ke2) remains. The cascade holds no heading (PX4 coordinates
     // turns only), so only its roll and pitch are checked here.
     let bs = fly(ControllerKind::Backstepping, false);
-    assert!(bs.is_finite() && bs < 0.3, "backstepping {} deg", bs.to_degrees());
+    assert!(
+        bs.is_finite() && bs < 0.3,
+        "backstepping {} deg",
+        bs.to_degrees()
+    );
     let composite = fly(ControllerKind::Composite, false);
-    assert!(composite < 0.5 * bs, "composite {} vs backstepping {}", composite, bs);
+    assert!(
+        composite < 0.5 * bs,
+        "composite {} vs backstepping {}",
+        composite,
+        bs
+    );
 }

@@ -376,7 +376,10 @@ async fn a_batch_past_the_limit_is_invalid_on_steps() {
         .map(|k| step_request("b", k))
         .collect();
     let status = client
-        .step_batch(proto::StepBatchRequest { steps })
+        .step_batch(proto::StepBatchRequest {
+            steps,
+            ..Default::default()
+        })
         .await
         .unwrap_err();
     assert_eq!(status.code(), Code::InvalidArgument);

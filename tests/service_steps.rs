@@ -318,7 +318,10 @@ async fn a_batch_steps_many_sessions_like_unary_steps_do() {
             .map(|i| step_request(&format!("swarm-{i}"), k))
             .collect();
         let batch = client
-            .step_batch(proto::StepBatchRequest { steps })
+            .step_batch(proto::StepBatchRequest {
+                steps,
+                ..Default::default()
+            })
             .await
             .unwrap()
             .into_inner();
@@ -355,7 +358,10 @@ async fn a_batch_rejects_duplicates_and_bad_items_one_by_one() {
         step_request("ghost", 1),
     ];
     let batch = client
-        .step_batch(proto::StepBatchRequest { steps })
+        .step_batch(proto::StepBatchRequest {
+            steps,
+            ..Default::default()
+        })
         .await
         .unwrap()
         .into_inner();
@@ -409,6 +415,7 @@ async fn a_stream_of_batches_answers_one_batch_per_batch_in_order() {
         .map(|k| proto::StepBatchStreamRequest {
             batch: Some(proto::StepBatchRequest {
                 steps: (0..8).map(|i| step_request(&format!("f{i}"), k)).collect(),
+                ..Default::default()
             }),
         })
         .collect();

@@ -1,7 +1,8 @@
 //! The transport floor: an `EchoService` that answers every step with a
 //! canned `StepResponse` of the size the control service answers, with no
-//! control work. The template is a real response taken from the control
-//! server in the same run, so the bytes on the wire match.
+//! control work. The templates are real responses taken from the control
+//! server in the same run, one per response view, so the bytes on the wire
+//! match whichever view a batch asks for.
 
 use std::pin::Pin;
 use std::sync::Arc;
@@ -15,43 +16,57 @@ use crate::proto::bench::v1::{
     EchoRequest, EchoResponse, EchoStreamRequest, EchoStreamResponse,
 };
 use crate::proto::{
-    StepBatchRequest, StepBatchResponse, StepBatchResult, StepBatchStreamResponse, StepRequest,
-    StepResponse, StepStreamResponse, step_batch_result, step_stream_response,
+    ResponseView, StepBatchRequest, StepBatchResponse, StepBatchResult, StepBatchStreamResponse,
+    StepRequest, StepResponse, StepStreamResponse, step_batch_result, step_stream_response,
 };
 
-/// Answers each step with `template`, renamed to the step's session and sequence.
+/// The control server's answer to the same step in each view.
+#[derive(Debug, Clone, Default)]
+pub struct Templates {
+    pub full: StepResponse,
+    pub commands: StepResponse,
+}
+
+/// Answers each step with the template of the view asked for, renamed to
+/// the step's session and sequence.
 #[derive(Debug, Clone)]
 pub struct Echo {
-    template: Arc<StepResponse>,
+    templates: Arc<Templates>,
 }
 
 impl Echo {
-    pub fn new(template: StepResponse) -> Self {
+    pub fn new(templates: Templates) -> Self {
         Self {
-            template: Arc::new(template),
+            templates: Arc::new(templates),
         }
     }
 
     /// The canned answer to one step: the same work a real answer needs apart
     /// from the controller (one owned session id, one message built).
-    pub fn answer(&self, step: &StepRequest) -> StepResponse {
-        let mut response = (*self.template).clone();
+    pub fn answer(&self, step: &StepRequest, view: ResponseView) -> StepResponse {
+        let template = match view {
+            ResponseView::Commands => &self.templates.commands,
+            ResponseView::Full | ResponseView::Unspecified => &self.templates.full,
+        };
+        let mut response = template.clone();
         response.session_id.clone_from(&step.session_id);
         response.sequence = step.sequence;
         response.step_index = step.sequence;
         response
     }
 
-    fn answer_batch(&self, batch: &StepBatchRequest) -> StepBatchResponse {
-        StepBatchResponse {
+    fn answer_batch(&self, batch: &StepBatchRequest) -> Result<StepBatchResponse, Status> {
+        let view = ResponseView::try_from(batch.view)
+            .map_err(|_| Status::invalid_argument(format!("view: unknown value {}", batch.view)))?;
+        Ok(StepBatchResponse {
             results: batch
                 .steps
                 .iter()
                 .map(|step| StepBatchResult {
-                    result: Some(step_batch_result::Result::Step(self.answer(step))),
+                    result: Some(step_batch_result::Result::Step(self.answer(step, view))),
                 })
                 .collect(),
-        }
+        })
     }
 }
 
@@ -66,7 +81,7 @@ impl EchoService for Echo {
     async fn echo(&self, request: Request<EchoRequest>) -> Result<Response<EchoResponse>, Status> {
         let step = request.into_inner().step.ok_or_else(|| missing("step"))?;
         Ok(Response::new(EchoResponse {
-            step: Some(self.answer(&step)),
+            step: Some(self.answer(&step, ResponseView::Full)),
         }))
     }
 
@@ -84,7 +99,7 @@ impl EchoService for Echo {
                 .step
                 .and_then(|s| s.step)
                 .ok_or_else(|| missing("step.step"))?;
-            let answer = step_stream_response::Result::Step(echo.answer(&step));
+            let answer = step_stream_response::Result::Step(echo.answer(&step, ResponseView::Full));
             Ok(EchoStreamResponse {
                 step: Some(StepStreamResponse {
                     result: Some(answer),
@@ -100,7 +115,7 @@ impl EchoService for Echo {
     ) -> Result<Response<EchoBatchResponse>, Status> {
         let batch = request.into_inner().batch.ok_or_else(|| missing("batch"))?;
         Ok(Response::new(EchoBatchResponse {
-            batch: Some(self.answer_batch(&batch)),
+            batch: Some(self.answer_batch(&batch)?),
         }))
     }
 
@@ -117,7 +132,7 @@ impl EchoService for Echo {
                 .and_then(|b| b.batch)
                 .ok_or_else(|| missing("batch.batch"))?;
             let answer = StepBatchStreamResponse {
-                batch: Some(echo.answer_batch(&batch)),
+                batch: Some(echo.answer_batch(&batch)?),
             };
             Ok(EchoBatchStreamResponse {
                 batch: Some(answer),
@@ -131,13 +146,11 @@ impl EchoService for Echo {
 mod tests {
     use super::*;
     use crate::bench::workload::SessionFeed;
+    use crate::proto::Estimates;
     use prost::Message;
 
-    #[test]
-    fn the_answer_has_the_template_size_for_the_same_session_id() {
-        let mut feed = SessionFeed::new("bench-0".into(), 0.001, 0);
-        let step = feed.next_step();
-        let template = StepResponse {
+    fn templates() -> Templates {
+        let commands = StepResponse {
             session_id: "bench-9".into(),
             sequence: 7,
             step_index: 7,
@@ -145,9 +158,51 @@ mod tests {
             fault_observable: true,
             ..Default::default()
         };
-        let answer = Echo::new(template.clone()).answer(&step);
-        assert_eq!(answer.session_id, "bench-0");
-        assert_eq!((answer.sequence, answer.step_index), (1, 1));
-        assert_eq!(answer.encoded_len(), template.encoded_len());
+        Templates {
+            full: StepResponse {
+                estimates: Some(Estimates::default()),
+                ..commands.clone()
+            },
+            commands,
+        }
+    }
+
+    #[test]
+    fn the_answer_has_the_template_size_for_the_same_session_id() {
+        let mut feed = SessionFeed::new("bench-0".into(), 0.001, 0);
+        let step = feed.next_step();
+        let templates = templates();
+        let echo = Echo::new(templates.clone());
+        for (view, template) in [
+            (ResponseView::Full, &templates.full),
+            (ResponseView::Commands, &templates.commands),
+        ] {
+            let answer = echo.answer(&step, view);
+            assert_eq!(answer.session_id, "bench-0");
+            assert_eq!((answer.sequence, answer.step_index), (1, 1));
+            assert_eq!(answer.estimates.is_some(), view == ResponseView::Full);
+            assert_eq!(answer.encoded_len(), template.encoded_len());
+        }
+    }
+
+    #[test]
+    fn a_batch_is_answered_in_its_view() {
+        let mut feed = SessionFeed::new("bench-0".into(), 0.001, 0);
+        let echo = Echo::new(templates());
+        let mut has_estimates = |view: i32| {
+            let batch = StepBatchRequest {
+                steps: vec![feed.next_step()],
+                view,
+            };
+            echo.answer_batch(&batch)
+                .map(|b| match &b.results[0].result {
+                    Some(step_batch_result::Result::Step(s)) => s.estimates.is_some(),
+                    other => panic!("expected a step, got {other:?}"),
+                })
+        };
+        assert!(has_estimates(ResponseView::Unspecified as i32).unwrap());
+        assert!(has_estimates(ResponseView::Full as i32).unwrap());
+        assert!(!has_estimates(ResponseView::Commands as i32).unwrap());
+        assert!(has_estimates(9).is_err());
     }
 }

@@ -22,8 +22,8 @@ use super::mode::Form;
 use super::pacer::{Pacer, Schedule};
 use super::workload::{BatchFeed, SessionFeed};
 use crate::proto::{
-    StepBatchResponse, StepResponse, StepStreamRequest, StepStreamResponse, step_batch_result,
-    step_stream_response,
+    ResponseView, StepBatchResponse, StepResponse, StepStreamRequest, StepStreamResponse,
+    step_batch_result, step_stream_response,
 };
 
 /// Highest latency the histograms hold, ns (larger values are clamped).
@@ -43,6 +43,8 @@ pub struct LoadSpec {
     pub streams: usize,
     /// Sessions per batch message (batch form only).
     pub batch_size: usize,
+    /// The response view the batches ask for (batch form only).
+    pub view: ResponseView,
     /// Steps per second per session; 0 for closed loop.
     pub rate_hz: f64,
     pub dt: f64,
@@ -259,9 +261,13 @@ async fn read_shared(shared: Arc<SharedStream>, mut responses: StepResponses) {
 struct BatchUnit {
     stream: BatchStream,
     feed: BatchFeed,
+    view: ResponseView,
 }
 
-fn check_batch(response: StepBatchResponse, expected: usize) -> Answer {
+/// Counts the steps and errors of a batch answer. A step in the wrong view
+/// (a server that ignores `view`) is an error, so that a commands run can
+/// never pass off full responses as its own.
+fn check_batch(response: StepBatchResponse, expected: usize, view: ResponseView) -> Answer {
     let mut answer = Answer {
         steps: 0,
         errors: 0,
@@ -277,7 +283,17 @@ fn check_batch(response: StepBatchResponse, expected: usize) -> Answer {
     }
     for result in response.results {
         match result.result {
-            Some(step_batch_result::Result::Step(_)) => answer.steps += 1,
+            Some(step_batch_result::Result::Step(step))
+                if step.estimates.is_some() == (view == ResponseView::Full) =>
+            {
+                answer.steps += 1
+            }
+            Some(step_batch_result::Result::Step(_)) => {
+                answer.errors += 1;
+                answer.first_error.get_or_insert_with(|| {
+                    format!("a step answered in another view than {view:?}")
+                });
+            }
             Some(step_batch_result::Result::Error(e)) => {
                 answer.errors += 1;
                 answer
@@ -298,7 +314,7 @@ fn check_batch(response: StepBatchResponse, expected: usize) -> Answer {
 impl RoundTrip for BatchUnit {
     async fn round_trip(&mut self) -> Result<Answer, Status> {
         let response = self.stream.round_trip(self.feed.next_batch()).await?;
-        Ok(check_batch(response, self.feed.len()))
+        Ok(check_batch(response, self.feed.len(), self.view))
     }
 }
 
@@ -449,12 +465,14 @@ pub async fn drive(
             let mut feeds = feeds.into_iter().peekable();
             let mut g = 0;
             while feeds.peek().is_some() {
-                let group = BatchFeed::new(feeds.by_ref().take(size).collect());
+                let group =
+                    BatchFeed::new(feeds.by_ref().take(size).collect()).with_view(spec.view);
                 let stream = targets[g % targets.len()].clone().batch_stream().await?;
                 tasks.push(tokio::spawn(run_unit(
                     BatchUnit {
                         stream,
                         feed: group,
+                        view: spec.view,
                     },
                     g,
                     window,

@@ -25,12 +25,15 @@ use tonic::transport::Channel;
 
 use self::client::{Service, connect};
 use self::cpu::{CLIENT_THREAD, CpuSnapshot, CpuUsage};
+use self::echo::Templates;
 use self::load::{LoadSpec, drive};
 use self::mode::{Form, Mode};
 use self::report::{CpuPerStep, Latency, Record, attach_ratios};
 use self::server::InProcess;
 use self::workload::{CLOSED_LOOP_DT, SessionFeed};
-use crate::proto::{ControllerKind, StepResponse};
+use crate::proto::{
+    ControllerKind, ResponseView, StepBatchRequest, StepRequest, StepResponse, step_batch_result,
+};
 
 pub type BenchError = Box<dyn std::error::Error + Send + Sync>;
 
@@ -50,6 +53,9 @@ pub struct BenchConfig {
     pub controller: ControllerKind,
     pub preset: String,
     pub batch_size: usize,
+    /// The response view of the batch runs (control and echo alike, so that
+    /// their ratio compares the same bytes); the other runs answer in full.
+    pub view: ResponseView,
     /// An external control server; `None` starts one in-process.
     pub address: Option<SocketAddr>,
     pub server_threads: usize,
@@ -72,6 +78,14 @@ impl BenchConfig {
         } else {
             CLOSED_LOOP_DT
         }
+    }
+}
+
+/// The name of a response view in records and tables.
+pub fn view_name(view: ResponseView) -> &'static str {
+    match view {
+        ResponseView::Commands => "commands",
+        ResponseView::Full | ResponseView::Unspecified => "full",
     }
 }
 
@@ -152,8 +166,8 @@ pub fn run(config: &BenchConfig) -> Result<Vec<Record>, BenchError> {
                 }
                 Mode::Echo(form) => {
                     if echo.is_none() {
-                        let template = probe_response(&control[0], config).await?;
-                        let addr = servers.start_echo(template)?;
+                        let templates = probe_responses(&control[0], config).await?;
+                        let addr = servers.start_echo(templates)?;
                         echo = Some(connect(addr, config.connections).await?);
                     }
                     let channels = echo.as_ref().expect("echo server started");
@@ -172,12 +186,11 @@ pub fn run(config: &BenchConfig) -> Result<Vec<Record>, BenchError> {
     Ok(records)
 }
 
-/// A real response of the control server, the template of the echo answers
-/// so that both services put the same bytes on the wire.
-async fn probe_response(
-    control: &Channel,
-    config: &BenchConfig,
-) -> Result<StepResponse, BenchError> {
+/// Real responses of the control server in each view, the templates of the
+/// echo answers so that both services put the same bytes on the wire. The
+/// commands template is the same step, retried in a batch that asks for the
+/// commands view.
+async fn probe_responses(control: &Channel, config: &BenchConfig) -> Result<Templates, BenchError> {
     let id = format!("bench-probe-{}", std::process::id());
     sessions::create(
         control,
@@ -188,13 +201,32 @@ async fn probe_response(
     .await?;
     let mut target = client::Target::new(Service::Control, control.clone());
     let mut feed = SessionFeed::new(id.clone(), config.dt(), 0);
+    let mut last = StepRequest::default();
     let mut response = StepResponse::default();
     // A few steps in, every estimate has moved off zero.
     for _ in 0..10 {
-        response = target.step(feed.next_step()).await?;
+        last = feed.next_step();
+        response = target.step(last.clone()).await?;
     }
+    let commands = target
+        .batch(StepBatchRequest {
+            steps: vec![last],
+            view: ResponseView::Commands as i32,
+        })
+        .await
+        .map(|r| r.results.into_iter().next());
     sessions::delete(control, std::slice::from_ref(&id)).await;
-    Ok(response)
+    let commands = match commands?.and_then(|r| r.result) {
+        Some(step_batch_result::Result::Step(step)) => step,
+        Some(step_batch_result::Result::Error(e)) => {
+            return Err(format!("probe step: error {}: {}", e.code, e.message).into());
+        }
+        None => return Err("probe step: empty batch answer".into()),
+    };
+    Ok(Templates {
+        full: response,
+        commands,
+    })
 }
 
 async fn load_run(
@@ -224,6 +256,11 @@ async fn load_run(
         sessions: ids.clone(),
         streams,
         batch_size: config.batch_size,
+        view: if form == Form::Batch {
+            config.view
+        } else {
+            ResponseView::Full
+        },
         rate_hz: config.rate_hz,
         dt: config.dt(),
         warmup: config.warmup,
@@ -263,6 +300,7 @@ async fn load_run(
         } else {
             1
         },
+        view: view_name(spec.view).to_string(),
         rate_hz: config.rate_hz,
         warmup_s: config.warmup.as_secs_f64(),
         duration_s: seconds,
@@ -291,6 +329,7 @@ fn memory_record(config: &BenchConfig, memory: report::Memory) -> Record {
         streams: 0,
         connections: 1,
         batch_size: config.batch_size,
+        view: view_name(ResponseView::Full).to_string(),
         rate_hz: 0.0,
         warmup_s: 0.0,
         duration_s: memory.create_s,

@@ -87,6 +87,9 @@ pub struct Record {
     pub streams: usize,
     pub connections: usize,
     pub batch_size: usize,
+    /// The response view: `commands` for batch runs with `--view commands`,
+    /// `full` otherwise.
+    pub view: String,
     /// Steps per second per session; 0 for closed loop.
     pub rate_hz: f64,
     pub warmup_s: f64,
@@ -154,8 +157,9 @@ pub fn table(records: &[Record]) -> String {
     let mut out = String::new();
     let _ = writeln!(
         out,
-        "{:<12} {:>8} {:>7} {:>6} {:>9} {:>9} {:>9} {:>9} {:>9} {:>10} {:>7} {:>7} {:>10} {:>8} {:>9}",
+        "{:<12} {:<8} {:>8} {:>7} {:>6} {:>9} {:>9} {:>9} {:>9} {:>9} {:>10} {:>7} {:>7} {:>10} {:>8} {:>9}",
         "mode",
+        "view",
         "sessions",
         "streams",
         "rate",
@@ -175,8 +179,9 @@ pub fn table(records: &[Record]) -> String {
         if let Some(m) = &r.memory {
             let _ = writeln!(
                 out,
-                "{:<12} {:>8} RSS {:.1} MiB -> {:.1} MiB: {:.0} bytes per session (created in {:.1} s)",
+                "{:<12} {:<8} {:>8} RSS {:.1} MiB -> {:.1} MiB: {:.0} bytes per session (created in {:.1} s)",
                 r.mode,
+                r.view,
                 m.sessions,
                 m.rss_before_bytes as f64 / 1048576.0,
                 m.rss_after_bytes as f64 / 1048576.0,
@@ -198,8 +203,9 @@ pub fn table(records: &[Record]) -> String {
             });
         let _ = writeln!(
             out,
-            "{:<12} {:>8} {:>7} {:>6} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>10.0} {:>7} {:>7} {:>10} {:>8} {:>9}",
+            "{:<12} {:<8} {:>8} {:>7} {:>6} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>10.0} {:>7} {:>7} {:>10} {:>8} {:>9}",
             r.mode,
+            r.view,
             r.sessions,
             r.streams,
             rate,

@@ -13,8 +13,7 @@ use tonic::transport::server::TcpIncoming;
 use super::BenchError;
 use super::client::MAX_MESSAGE_BYTES;
 use super::cpu::SERVER_THREAD;
-use super::echo::Echo;
-use crate::proto::StepResponse;
+use super::echo::{Echo, Templates};
 use crate::proto::bench::v1::echo_service_server::EchoServiceServer;
 use crate::service::{ServerOptions, serve};
 
@@ -79,10 +78,10 @@ impl InProcess {
         Ok(addr)
     }
 
-    /// Starts the echo floor answering with `template`.
-    pub fn start_echo(&mut self, template: StepResponse) -> Result<SocketAddr, BenchError> {
+    /// Starts the echo floor answering with `templates`.
+    pub fn start_echo(&mut self, templates: Templates) -> Result<SocketAddr, BenchError> {
         let (listener, addr) = Self::bind()?;
-        let echo = EchoServiceServer::new(Echo::new(template))
+        let echo = EchoServiceServer::new(Echo::new(templates))
             .max_decoding_message_size(MAX_MESSAGE_BYTES)
             .max_encoding_message_size(MAX_MESSAGE_BYTES);
         let (tx, rx) = oneshot::channel::<()>();

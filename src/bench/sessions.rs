@@ -10,7 +10,8 @@ use super::client::MAX_MESSAGE_BYTES;
 use super::workload::SessionFeed;
 use crate::proto::control_service_client::ControlServiceClient;
 use crate::proto::{
-    ControllerKind, CreateSessionRequest, DeleteSessionRequest, StepBatchRequest, step_batch_result,
+    ControllerKind, CreateSessionRequest, DeleteSessionRequest, ResponseView, StepBatchRequest,
+    step_batch_result,
 };
 
 /// Calls in flight while creating or deleting sessions.
@@ -81,7 +82,10 @@ pub async fn step_once(
             .map(SessionFeed::next_step)
             .collect();
         let response = client
-            .step_batch(StepBatchRequest { steps })
+            .step_batch(StepBatchRequest {
+                steps,
+                view: ResponseView::Full as i32,
+            })
             .await?
             .into_inner();
         for result in response.results {

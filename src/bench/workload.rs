@@ -2,7 +2,7 @@
 //! controllers do their normal work and the messages have their normal size
 //! (proto3 leaves zero fields out, so all-zero inputs would be smaller).
 
-use crate::proto::{Attitude, BodyRates, StepBatchRequest, StepRequest};
+use crate::proto::{Attitude, BodyRates, ResponseView, StepBatchRequest, StepRequest};
 
 /// Nominal step period in closed loop, s (a 1 kHz loop).
 pub const CLOSED_LOOP_DT: f64 = 0.001;
@@ -119,11 +119,21 @@ impl SessionFeed {
 #[derive(Debug, Clone)]
 pub struct BatchFeed {
     sessions: Vec<SessionFeed>,
+    view: ResponseView,
 }
 
 impl BatchFeed {
+    /// Batches asking for the full responses.
     pub fn new(sessions: Vec<SessionFeed>) -> Self {
-        Self { sessions }
+        Self {
+            sessions,
+            view: ResponseView::Full,
+        }
+    }
+
+    /// The same batches asking for the responses in `view`.
+    pub fn with_view(self, view: ResponseView) -> Self {
+        Self { view, ..self }
     }
 
     pub fn len(&self) -> usize {
@@ -142,6 +152,7 @@ impl BatchFeed {
                 .iter_mut()
                 .map(SessionFeed::next_step)
                 .collect(),
+            view: self.view as i32,
         }
     }
 }
@@ -180,5 +191,14 @@ mod tests {
             .collect();
         assert_eq!(ids, ["s0", "s1", "s2"]);
         assert!(request.steps.iter().all(|s| s.sequence == 1));
+        assert_eq!(request.view, ResponseView::Full as i32);
+    }
+
+    #[test]
+    fn a_batch_carries_its_view() {
+        let ids = ["s0".to_string()];
+        let mut batch =
+            BatchFeed::new(SessionFeed::many(&ids, 0.01)).with_view(ResponseView::Commands);
+        assert_eq!(batch.next_batch().view, ResponseView::Commands as i32);
     }
 }

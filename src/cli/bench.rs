@@ -10,7 +10,7 @@ use super::CliResult;
 use crate::bench::BenchConfig;
 use crate::bench::mode::parse_modes;
 use crate::bench::report::table;
-use crate::proto::ControllerKind;
+use crate::proto::{ControllerKind, ResponseView};
 
 #[derive(clap::Args, Debug)]
 pub struct BenchArgs {
@@ -46,6 +46,11 @@ pub struct BenchArgs {
     /// Sessions per batch message in the batch mode.
     #[arg(long, default_value_t = 1000)]
     pub batch_size: usize,
+    /// Response view the batch and echo-batch runs ask for: full, or
+    /// commands (the surface commands and flags only, no estimates). The
+    /// unary and stream runs always answer in full.
+    #[arg(long, default_value = "full")]
+    pub view: String,
     /// Target an external control server instead of starting one in-process
     /// (the echo floor still runs in-process, with a template response taken
     /// from that server; the memory mode needs the in-process server).
@@ -69,6 +74,16 @@ fn controller_kind(name: &str) -> Result<ControllerKind, String> {
         "cascade" => Ok(ControllerKind::Cascade),
         other => Err(format!(
             "--controller: unknown kind {other:?} (expected composite, backstepping or cascade)"
+        )),
+    }
+}
+
+fn response_view(name: &str) -> Result<ResponseView, String> {
+    match name {
+        "full" => Ok(ResponseView::Full),
+        "commands" => Ok(ResponseView::Commands),
+        other => Err(format!(
+            "--view: unknown view {other:?} (expected full or commands)"
         )),
     }
 }
@@ -110,6 +125,7 @@ impl BenchArgs {
             controller: controller_kind(&self.controller)?,
             preset: self.preset.clone(),
             batch_size: self.batch_size,
+            view: response_view(&self.view)?,
             address: self.address,
             server_threads: self.server_threads,
             client_threads: self.client_threads,
@@ -131,4 +147,17 @@ pub fn run(args: BenchArgs) -> CliResult {
     } else {
         ExitCode::SUCCESS
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_view_flag_takes_full_or_commands_and_names_itself_otherwise() {
+        assert_eq!(response_view("full"), Ok(ResponseView::Full));
+        assert_eq!(response_view("commands"), Ok(ResponseView::Commands));
+        let err = response_view("estimates").unwrap_err();
+        assert!(err.contains("--view") && err.contains("estimates"), "{err}");
+    }
 }

@@ -20,21 +20,11 @@ use super::effectiveness::{airspeed_scale, nominal_matrix};
 use super::state_observer::axes;
 use super::{Estimates, StepInput, StepOutput};
 
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct BacksteppingState {
     pub attitude: Differentiator,
     pub reference: Differentiator,
     pub alpha: Differentiator,
-}
-
-impl Default for BacksteppingState {
-    fn default() -> Self {
-        Self {
-            attitude: Differentiator::default(),
-            reference: Differentiator::default(),
-            alpha: Differentiator::default(),
-        }
-    }
 }
 
 impl BacksteppingState {

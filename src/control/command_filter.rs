@@ -128,8 +128,10 @@ mod tests {
             let t = n as f64 * 0.01;
             rate = d.update(&Vector3::new(0.5 * t, -0.2 * t, 0.1 * t), 20.0, 0.01, true);
         }
+        // Sampled at the step instants with the input held, the estimate sits
+        // 0.3% under the slope at wn dt = 0.2.
         assert!(
-            (rate - Vector3::new(0.5, -0.2, 0.1)).norm() < 1e-9,
+            (rate - Vector3::new(0.5, -0.2, 0.1)).norm() < 0.01 * 0.5,
             "{rate}"
         );
     }

@@ -29,7 +29,7 @@ use super::config::{
 use super::disturbance_observer::DisturbanceObserver;
 use super::effectiveness::{Effectiveness, airspeed_scale};
 use super::fault_observer::FaultObserver;
-use super::rbf::{RbfNetworks, bases};
+use super::rbf::{Adaptation, RbfNetworks};
 use super::state_observer::{ObserverDrive, StateObserver, axes};
 use super::{Estimates, StepInput, StepOutput};
 
@@ -220,11 +220,20 @@ impl CompositeState {
             .update(&cfg.auxiliary, &g1_prev, &g_prev, &self.u, &self.sat_u, dt);
 
         // The NN terms at the new estimates, adapted on this step's errors.
-        let phi = bases(&cfg.rbf, &x1_hat, &x2_hat);
         let rate_err = gyro.map_or(ytil, |w| w - x2_prev);
-        self.networks.adapt(&cfg.rbf, &phi, &ytil, &rate_err, dt);
-        let nn1 = axes(&cfg.observer.a1).component_mul(&self.networks.kinematic(&phi));
-        let nn2 = axes(&cfg.observer.a2).component_mul(&self.networks.dynamic(&phi));
+        let a1 = axes(&cfg.observer.a1);
+        let a2 = axes(&cfg.observer.a2);
+        let adaptation = Adaptation {
+            err1: &ytil,
+            err2: &rate_err,
+            use1: a1 != Vector3::zeros(),
+            use2: a2 != Vector3::zeros(),
+        };
+        let (w1_phi, w2_phi) =
+            self.networks
+                .adapt_and_evaluate(&cfg.rbf, &x1_hat, &x2_hat, &adaptation, dt);
+        let nn1 = a1.component_mul(&w1_phi);
+        let nn2 = a2.component_mul(&w2_phi);
 
         // Reference rates: given, or from the differentiator.
         let reference = input.reference;

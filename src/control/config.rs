@@ -66,6 +66,7 @@ pub enum ControllerKind {
 }
 
 /// The configuration a session is created with.
+#[allow(clippy::large_enum_variant)] // stored inline in a session, by design
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum ControllerConfig {

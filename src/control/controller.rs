@@ -32,6 +32,9 @@ pub struct Cascade {
     state: CascadeState,
 }
 
+// Variants are stored inline on purpose: a session's controller lives in one
+// fixed-size block (about 5 KB) with no pointer to chase and no allocation.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum Controller {
     Composite(Composite),

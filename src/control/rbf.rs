@@ -13,7 +13,7 @@
 //! Storage is fixed-size: the grid capacity is MAX_GRID x MAX_GRID and the
 //! configured counts select the active part; unused weights stay zero.
 
-use nalgebra::{SMatrix, SVector, Vector3};
+use nalgebra::{SMatrix, Vector3};
 use serde::{Deserialize, Serialize};
 
 use super::config::RbfConfig;
@@ -23,17 +23,8 @@ pub const MAX_GRID: usize = 9;
 /// Capacity of one network.
 pub const MAX_CENTRES: usize = MAX_GRID * MAX_GRID;
 
-/// Basis values of one axis (only the first `active` entries are meaningful).
-pub type Basis = SVector<f64, MAX_CENTRES>;
 /// Weights of one channel: column i belongs to axis i.
 pub type Weights = SMatrix<f64, MAX_CENTRES, 3>;
-
-/// The basis vectors of the three axes.
-#[derive(Debug, Clone, Copy)]
-pub struct AxisBases {
-    pub phi: [Basis; 3],
-    pub active: usize,
-}
 
 fn centre(k: usize, n: usize) -> f64 {
     if n <= 1 {
@@ -50,28 +41,20 @@ fn gaussians(z: f64, n: usize, inv_b2: f64, out: &mut [f64; MAX_GRID]) {
     }
 }
 
-/// phi(Z_i) for each axis i, from the attitude and rate estimates.
-pub fn bases(cfg: &RbfConfig, x1: &Vector3<f64>, x2: &Vector3<f64>) -> AxisBases {
-    let n1 = cfg.attitude_centres as usize;
-    let n2 = cfg.rate_centres as usize;
-    let inv_b2 = 1.0 / (cfg.width * cfg.width);
-    let mut out = AxisBases {
-        phi: [Basis::zeros(); 3],
-        active: n1 * n2,
-    };
-    let mut g1 = [0.0; MAX_GRID];
-    let mut g2 = [0.0; MAX_GRID];
-    for axis in 0..3 {
-        gaussians(x1[axis] / cfg.attitude_span, n1, inv_b2, &mut g1);
-        gaussians(x2[axis] / cfg.rate_span, n2, inv_b2, &mut g2);
-        let phi = &mut out.phi[axis];
-        for i in 0..n1 {
-            for j in 0..n2 {
-                phi[i * n2 + j] = g1[i] * g2[j];
-            }
+/// One axis of one layer: `w <- w decay + gain phi`, projected onto
+/// `|w| <= limit`; returns `w^T phi` with the new weights.
+fn layer(w: &mut [f64], phi: &[f64], decay: f64, gain: f64, limit: f64) -> f64 {
+    // Four partial sums break the add-latency chain (floats do not reassociate).
+    let mut acc = [0.0; 4];
+    for (k, (w, p)) in w.iter_mut().zip(phi).enumerate() {
+        let mut v = *w * decay + gain * p;
+        if v.abs() > limit {
+            v = limit.copysign(v);
         }
+        *w = v;
+        acc[k % 4] += v * p;
     }
-    out
+    (acc[0] + acc[1]) + (acc[2] + acc[3])
 }
 
 /// The two networks (kinematic channel W1, dynamic channel W2) of all axes.
@@ -90,70 +73,66 @@ impl Default for RbfNetworks {
     }
 }
 
-fn output(w: &Weights, b: &AxisBases) -> Vector3<f64> {
-    Vector3::from_fn(|axis, _| {
-        let col = w.column(axis);
-        (0..b.active).map(|j| col[j] * b.phi[axis][j]).sum()
-    })
-}
-
-fn adapt(
-    w: &mut Weights,
-    b: &AxisBases,
-    err: &Vector3<f64>,
-    gamma: f64,
-    sigma: f64,
-    limit: f64,
-    dt: f64,
-) {
-    for axis in 0..3 {
-        for j in 0..b.active {
-            let wij = w[(j, axis)];
-            let next = wij + dt * gamma * (b.phi[axis][j] * err[axis] - sigma * wij);
-            // Projection onto the box |w| <= limit keeps the weights bounded
-            // even when sigma is zero.
-            w[(j, axis)] = next.clamp(-limit, limit);
-        }
-    }
+/// Which layers are in use, and the errors that drive them.
+pub struct Adaptation<'a> {
+    pub err1: &'a Vector3<f64>,
+    pub err2: &'a Vector3<f64>,
+    pub use1: bool,
+    pub use2: bool,
 }
 
 impl RbfNetworks {
-    /// W1^T phi per axis (before the output weight A1).
-    pub fn kinematic(&self, b: &AxisBases) -> Vector3<f64> {
-        output(&self.w1, b)
-    }
-
-    /// W2^T phi per axis (before the output weight A2).
-    pub fn dynamic(&self, b: &AxisBases) -> Vector3<f64> {
-        output(&self.w2, b)
-    }
-
-    /// One Euler step of both adaptive laws.
-    pub fn adapt(
+    /// One Euler step of the adaptive laws at `Z = (x1, x2)`, then the
+    /// outputs `(W1^T phi, W2^T phi)` per axis with the new weights. A layer
+    /// not in use (its output weights A are all zero) is neither adapted nor
+    /// evaluated. Basis values are computed and consumed in one pass.
+    pub fn adapt_and_evaluate(
         &mut self,
         cfg: &RbfConfig,
-        b: &AxisBases,
-        err1: &Vector3<f64>,
-        err2: &Vector3<f64>,
+        x1: &Vector3<f64>,
+        x2: &Vector3<f64>,
+        a: &Adaptation<'_>,
         dt: f64,
-    ) {
-        adapt(
-            &mut self.w1,
-            b,
-            err1,
-            cfg.gamma1,
-            cfg.sigma1,
-            cfg.weight_limit,
-            dt,
-        );
-        adapt(
-            &mut self.w2,
-            b,
-            err2,
-            cfg.gamma2,
-            cfg.sigma2,
-            cfg.weight_limit,
-            dt,
-        );
+    ) -> (Vector3<f64>, Vector3<f64>) {
+        let n1 = cfg.attitude_centres as usize;
+        let n2 = cfg.rate_centres as usize;
+        let inv_b2 = 1.0 / (cfg.width * cfg.width);
+        let limit = cfg.weight_limit;
+        let decay1 = 1.0 - dt * cfg.gamma1 * cfg.sigma1;
+        let decay2 = 1.0 - dt * cfg.gamma2 * cfg.sigma2;
+        let (mut out1, mut out2) = (Vector3::zeros(), Vector3::zeros());
+        let mut g1 = [0.0; MAX_GRID];
+        let mut g2 = [0.0; MAX_GRID];
+        let mut phi = [0.0; MAX_CENTRES];
+        let n = n1 * n2;
+        for axis in 0..3 {
+            gaussians(x1[axis] / cfg.attitude_span, n1, inv_b2, &mut g1);
+            gaussians(x2[axis] / cfg.rate_span, n2, inv_b2, &mut g2);
+            for i in 0..n1 {
+                for j in 0..n2 {
+                    phi[i * n2 + j] = g1[i] * g2[j];
+                }
+            }
+            let range = axis * MAX_CENTRES..axis * MAX_CENTRES + n;
+            if a.use1 {
+                out1[axis] = layer(
+                    &mut self.w1.as_mut_slice()[range.clone()],
+                    &phi[..n],
+                    decay1,
+                    dt * cfg.gamma1 * a.err1[axis],
+                    limit,
+                );
+            }
+            if a.use2 {
+                out2[axis] = layer(
+                    &mut self.w2.as_mut_slice()[range],
+                    &phi[..n],
+                    decay2,
+                    dt * cfg.gamma2 * a.err2[axis],
+                    limit,
+                );
+            }
+        }
+        (out1, out2)
     }
 }

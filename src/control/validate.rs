@@ -310,10 +310,10 @@ pub fn validate_input(input: &StepInput, max_dt: f64) -> crate::Result<()> {
     if let Some(g) = &input.gyro {
         vector(&mut c, "gyro", RATES, g);
     }
-    if let Some(v) = input.airspeed {
-        if !v.is_finite() || v <= 0.0 {
-            c.fail("airspeed", format!("must be finite and > 0 m/s, got {v}"));
-        }
+    if let Some(v) = input.airspeed
+        && (!v.is_finite() || v <= 0.0)
+    {
+        c.fail("airspeed", format!("must be finite and > 0 m/s, got {v}"));
     }
     vector(&mut c, "reference", ANGLES, &input.reference);
     if let Some(r) = &input.reference_rates {

@@ -57,22 +57,35 @@ impl ControlService {
         }
     }
 
-    /// Steps every session of a batch, in request order. A session named
-    /// twice is stepped once: its later occurrences are answered with an
-    /// INVALID_ARGUMENT error and change nothing.
+    /// Steps every session of a batch, in request order, and answers each in
+    /// the batch's view. A session named twice is stepped once: its later
+    /// occurrences are answered with an INVALID_ARGUMENT error and change
+    /// nothing. A batch that is too large or names an unknown view is
+    /// refused whole, before any session is stepped.
     fn step_batch(
         &self,
         batch: proto::StepBatchRequest,
     ) -> Result<proto::StepBatchResponse, Error> {
         use step_batch_result::Result as Item;
+        let mut violations = Vec::new();
         if batch.steps.len() > MAX_BATCH_STEPS {
-            return Err(Error::invalid(
+            violations.push(FieldViolation::new(
                 "steps",
                 format!(
                     "{} steps; a batch holds at most {MAX_BATCH_STEPS}",
                     batch.steps.len()
                 ),
             ));
+        }
+        let view = match convert::response_view(batch.view) {
+            Ok(view) => view,
+            Err(violation) => {
+                violations.push(violation);
+                proto::ResponseView::Full
+            }
+        };
+        if !violations.is_empty() {
+            return Err(Error::InvalidArgument(violations));
         }
         let first_of = {
             let mut first: HashMap<&str, usize> = HashMap::with_capacity(batch.steps.len());
@@ -108,7 +121,7 @@ impl ControlService {
                     None => self.step_one(&req),
                 };
                 let result = match outcome {
-                    Ok(record) => Item::Step(convert::step_response(req.session_id, &record)),
+                    Ok(record) => Item::Step(convert::render_step(req.session_id, &record, view)),
                     Err(err) => Item::Error(prefix_fields(err, &format!("steps[{i}]")).into()),
                 };
                 proto::StepBatchResult {

@@ -8,17 +8,25 @@ names one. Each mode is closed loop on one Python thread (lockstep: send, wait
 for the answer, send the next), as a simulator loop driving one vehicle or a
 formation would be:
 
+  raw-stream    the generated stub alone (`StepStream` fed from a queue, the
+                request filled in place in its stream message), the floor of
+                grpcio in Python under the client API
   stream        the client API: `Session.stream()` and `SessionStream.step`
-  raw-stream    the generated stub alone (`StepStream` fed from a queue), the
-                floor of grpcio in Python under the client API
   aio-stream    the asyncio client: `AsyncSession.stream()` on grpc.aio
   unary         the client API: `Session.step`
   batch         `Client.step_batch` with --batch-size sessions per call
   batch-stream  `Client.batch_stream().step_batch`, --batch-size sessions
 
 Requests are built per step (as a caller would) from a precomputed table of
-inputs, so the figures include the Python cost of building and reading
-messages but not of a simulator.
+inputs and each answer's command is read (as a control loop would), so the
+figures include the Python cost of building and reading messages but not of
+a simulator.
+
+The raw-stream floor runs in every invocation that runs `stream` or
+`aio-stream`, right before them, and their records carry `baseline` and
+`ratio_to_raw` {`p50`, `p99`, `throughput`} against it. `--repeat N` runs the
+modes N times over, each round with its own floor, as the machine's load
+drifts between rounds.
 """
 
 from __future__ import annotations
@@ -30,6 +38,7 @@ import math
 import os
 import platform
 import queue
+import statistics
 import sys
 import time
 from typing import Callable, Optional
@@ -39,7 +48,8 @@ import grpc
 from skyhold import AsyncClient, Client, LocalServer
 from skyhold.v1 import control_service_pb2 as pb
 
-MODES = ("stream", "raw-stream", "aio-stream", "unary", "batch", "batch-stream")
+MODES = ("raw-stream", "stream", "aio-stream", "unary", "batch", "batch-stream")
+FLOOR_OF = ("stream", "aio-stream")
 DT = 0.001
 TABLE = 1000
 
@@ -102,7 +112,7 @@ async def aio_closed_loop(address: str, warmup: float, duration: float) -> tuple
                 end_warmup = time.perf_counter() + warmup
                 while time.perf_counter() < end_warmup:
                     att, ref, gyro, airspeed = table[k % TABLE]
-                    await stream.step(DT, att, ref, gyro=gyro, airspeed=airspeed)
+                    (await stream.step(DT, att, ref, gyro=gyro, airspeed=airspeed)).command
                     k += 1
                 latencies: list[int] = []
                 cpu0, start = time.process_time(), time.perf_counter()
@@ -111,7 +121,7 @@ async def aio_closed_loop(address: str, warmup: float, duration: float) -> tuple
                 while now < end:
                     att, ref, gyro, airspeed = table[k % TABLE]
                     t0 = time.perf_counter_ns()
-                    await stream.step(DT, att, ref, gyro=gyro, airspeed=airspeed)
+                    (await stream.step(DT, att, ref, gyro=gyro, airspeed=airspeed)).command
                     latencies.append(time.perf_counter_ns() - t0)
                     k += 1
                     now = time.perf_counter()
@@ -152,7 +162,7 @@ def run_mode(client: Client, mode: str, batch_size: int, warmup: float, duration
 
             def step(k: int) -> int:
                 att, ref, gyro, airspeed = table[k % TABLE]
-                stream.step(DT, att, ref, gyro=gyro, airspeed=airspeed)
+                stream.step(DT, att, ref, gyro=gyro, airspeed=airspeed).command
                 return 1
 
         elif mode == "raw-stream":
@@ -160,14 +170,29 @@ def run_mode(client: Client, mode: str, batch_size: int, warmup: float, duration
             end_marker = object()
             call = client.stub.StepStream(iter(requests.get, end_marker), metadata=client.metadata)
             cleanup.append(lambda: (requests.put(end_marker), call.cancel()))
-            session, table = created[0], tables[0]
+            session_id, table = created[0].session_id, tables[0]
+            sequence = created[0].next_sequence
 
             def step(k: int) -> int:
                 att, ref, gyro, airspeed = table[k % TABLE]
-                requests.put(pb.StepStreamRequest(step=session.request(DT, att, ref, gyro=gyro, airspeed=airspeed)))
+                message = pb.StepStreamRequest()
+                request = message.step
+                request.session_id = session_id
+                request.sequence = sequence + k
+                request.dt = DT
+                a = request.attitude
+                a.roll, a.pitch, a.yaw = att
+                r = request.reference
+                r.roll, r.pitch, r.yaw = ref
+                g = request.gyro
+                g.p, g.q, g.r = gyro
+                request.airspeed = airspeed
+                requests.put(message)
                 response = next(call)
                 if response.WhichOneof("result") != "step":
                     raise RuntimeError(f"step error: {response.error.message}")
+                command = response.step.command
+                (command.aileron, command.elevator, command.rudder)
                 return 1
 
         elif mode == "unary":
@@ -175,7 +200,7 @@ def run_mode(client: Client, mode: str, batch_size: int, warmup: float, duration
 
             def step(k: int) -> int:
                 att, ref, gyro, airspeed = table[k % TABLE]
-                session.step(DT, att, ref, gyro=gyro, airspeed=airspeed)
+                session.step(DT, att, ref, gyro=gyro, airspeed=airspeed).command
                 return 1
 
         else:
@@ -189,7 +214,10 @@ def run_mode(client: Client, mode: str, batch_size: int, warmup: float, duration
                 for session, table in zip(created, tables):
                     att, ref, gyro, airspeed = table[k % TABLE]
                     requests.append(session.request(DT, att, ref, gyro=gyro, airspeed=airspeed))
-                return len(send(requests))
+                results = send(requests)
+                for result in results:
+                    result.command
+                return len(results)
 
         steps, latencies, wall, cpu = closed_loop(step, warmup, duration)
     finally:
@@ -200,14 +228,45 @@ def run_mode(client: Client, mode: str, batch_size: int, warmup: float, duration
     return record(mode, sessions, steps, latencies, wall, cpu)
 
 
+def compare(record: dict, floor: dict) -> None:
+    """Adds the ratios of a client-API stream record to the raw-stub floor of its round."""
+    lat, base = record["latency_us"], floor["latency_us"]
+    record["baseline"] = floor["mode"]
+    record["ratio_to_raw"] = {
+        "p50": lat["p50"] / base["p50"] if base["p50"] else None,
+        "p99": lat["p99"] / base["p99"] if base["p99"] else None,
+        "throughput": record["throughput_steps_per_s"] / floor["throughput_steps_per_s"],
+    }
+
+
 def table(records: list[dict]) -> str:
-    lines = [f"{'mode':<20} {'sessions':>8} {'p50 us':>9} {'p99 us':>9} {'max us':>9} {'steps/s':>10} {'cli cpu':>7}"]
+    lines = [
+        f"{'mode':<20} {'sessions':>8} {'p50 us':>9} {'p99 us':>9} {'max us':>9} {'steps/s':>10} {'cli cpu':>7}"
+        f" {'p50/raw':>8} {'tput/raw':>8}"
+    ]
     for r in records:
         lat = r["latency_us"]
+        ratio = r.get("ratio_to_raw")
+        ratios = f" {ratio['p50']:>7.2f}x {ratio['throughput']:>7.2f}x" if ratio else ""
         lines.append(
             f"{r['mode']:<20} {r['sessions']:>8} {lat['p50']:>9.1f} {lat['p99']:>9.1f} {lat['max']:>9.1f} "
-            f"{r['throughput_steps_per_s']:>10.0f} {r['cpu']['client_pct']:>6.0f}%"
+            f"{r['throughput_steps_per_s']:>10.0f} {r['cpu']['client_pct']:>6.0f}%{ratios}"
         )
+    return "\n".join(lines)
+
+
+def summary(records: list[dict]) -> str:
+    """Medians over the rounds of each mode's steps/s and ratios to its round's floor."""
+    lines = []
+    for mode in dict.fromkeys(r["mode"] for r in records):
+        rows = [r for r in records if r["mode"] == mode]
+        line = f"{mode}: median of {len(rows)} rounds {statistics.median(r['throughput_steps_per_s'] for r in rows):.0f} steps/s"
+        ratios = [r["ratio_to_raw"] for r in rows if "ratio_to_raw" in r]
+        if ratios:
+            p50 = statistics.median(x["p50"] for x in ratios if x["p50"] is not None)
+            tput = statistics.median(x["throughput"] for x in ratios)
+            line += f", p50/raw {p50:.2f}x, tput/raw {tput:.2f}x"
+        lines.append(line)
     return "\n".join(lines)
 
 
@@ -218,23 +277,33 @@ def main(argv: Optional[list[str]] = None) -> int:
     parser.add_argument("--duration", type=float, default=5.0, help="measured seconds per mode")
     parser.add_argument("--warmup", type=float, default=1.0, help="seconds before measuring")
     parser.add_argument("--batch-size", type=int, default=1000, help="sessions per batch")
+    parser.add_argument("--repeat", type=int, default=1, help="rounds of all the modes, each with its own floor")
     parser.add_argument("--json", help="write the records to this file")
     args = parser.parse_args(argv)
     modes = [m.strip() for m in args.modes.split(",") if m.strip()]
     unknown = [m for m in modes if m not in MODES]
     if unknown or not modes:
         parser.error(f"--modes: unknown {unknown} (expected {', '.join(MODES)})")
-    if args.batch_size < 1 or args.duration <= 0 or args.warmup < 0:
-        parser.error("--batch-size must be >= 1, --duration > 0 and --warmup >= 0")
+    if args.batch_size < 1 or args.duration <= 0 or args.warmup < 0 or args.repeat < 1:
+        parser.error("--batch-size and --repeat must be >= 1, --duration > 0 and --warmup >= 0")
+    if any(m in FLOOR_OF for m in modes) and "raw-stream" not in modes:
+        modes.insert(0, "raw-stream")
 
     server = None if args.address else LocalServer().start()
     address = args.address or server.address
     records = []
     try:
         with Client(address, timeout=30.0) as client:
-            for mode in modes:
-                records.append(run_mode(client, mode, args.batch_size, args.warmup, args.duration))
-                print(f"python bench: {mode} done", file=sys.stderr)
+            for _ in range(args.repeat):
+                floor = None
+                for mode in modes:
+                    record = run_mode(client, mode, args.batch_size, args.warmup, args.duration)
+                    if mode == "raw-stream":
+                        floor = record
+                    elif mode in FLOOR_OF and floor is not None:
+                        compare(record, floor)
+                    records.append(record)
+                    print(f"python bench: {mode} done", file=sys.stderr)
     finally:
         if server is not None:
             server.stop()
@@ -242,6 +311,8 @@ def main(argv: Optional[list[str]] = None) -> int:
         record["python"] = platform.python_version()
         record["grpcio"] = grpc.__version__
     print(table(records))
+    if args.repeat > 1:
+        print(summary(records))
     if args.json:
         os.makedirs(os.path.dirname(os.path.abspath(args.json)), exist_ok=True)
         with open(args.json, "w") as f:

@@ -55,7 +55,7 @@ mirror!(RbfConfig {
     attitude_centres, rate_centres, attitude_span, rate_span, width,
     gamma1, gamma2, sigma1, sigma2, weight_limit ;
 });
-mirror!(FaultObserverConfig { ; iota, eta, epsilon, rate });
+mirror!(FaultObserverConfig { reference_window ; iota, eta, epsilon, rate });
 mirror!(DisturbanceObserverConfig { kinematic_enabled ; k1, k2 });
 mirror!(AuxiliaryConfig { zeta1_limit, zeta2_limit ; tau1, tau2 });
 mirror!(TrackingConfig { filter_time_constant, reference_filter_bandwidth ; ke1, ke2 });

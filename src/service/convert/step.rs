@@ -3,6 +3,10 @@
 //! Values are checked by the controller (`Controller::validate_input`); here
 //! only the presence of required messages is checked. Nothing in this file
 //! allocates except the error path.
+//!
+//! A response is rendered from the session's `StepRecord` in the view the
+//! request asks for, so a retried step can be answered in another view than
+//! the first time without stepping again.
 
 use nalgebra::{Matrix3, Vector3};
 
@@ -88,7 +92,63 @@ impl TryFrom<&proto::StepRequest> for StepInput {
     }
 }
 
-/// The response to one step; `session_id` is moved in from the request.
+/// The view a batch asks for; unspecified means full. An unknown value is an
+/// INVALID_ARGUMENT on `view`, so that a client built against a newer
+/// contract is told rather than silently answered in another view.
+pub fn response_view(value: i32) -> Result<proto::ResponseView, FieldViolation> {
+    match proto::ResponseView::try_from(value) {
+        Ok(proto::ResponseView::Unspecified) => Ok(proto::ResponseView::Full),
+        Ok(view) => Ok(view),
+        Err(_) => Err(FieldViolation::new(
+            "view",
+            format!(
+                "unknown value {value} (expected RESPONSE_VIEW_FULL or RESPONSE_VIEW_COMMANDS)"
+            ),
+        )),
+    }
+}
+
+/// The response to one step in `view`; `session_id` is moved in from the request.
+pub fn render_step(
+    session_id: String,
+    record: &StepRecord,
+    view: proto::ResponseView,
+) -> proto::StepResponse {
+    match view {
+        proto::ResponseView::Commands => commands_response(session_id, record),
+        proto::ResponseView::Full | proto::ResponseView::Unspecified => {
+            step_response(session_id, record)
+        }
+    }
+}
+
+/// `RESPONSE_VIEW_COMMANDS`: the fields a vehicle flies with, about a fifth
+/// of the full response's bytes.
+fn commands_response(session_id: String, record: &StepRecord) -> proto::StepResponse {
+    let out: &StepOutput = &record.output;
+    proto::StepResponse {
+        session_id,
+        sequence: record.sequence,
+        step_index: record.step_index,
+        command: to_surfaces(&out.command),
+        unsaturated_command: None,
+        saturated: Some(surface_flags(&out.saturated)),
+        estimates: None,
+        fault_observable: out.fault_observable,
+        tracking_error: None,
+        compute_time_ns: record.compute_time_ns,
+    }
+}
+
+fn surface_flags(saturated: &[bool; 3]) -> proto::SurfaceFlags {
+    proto::SurfaceFlags {
+        aileron: saturated[0],
+        elevator: saturated[1],
+        rudder: saturated[2],
+    }
+}
+
+/// The full response to one step; `session_id` is moved in from the request.
 pub fn step_response(session_id: String, record: &StepRecord) -> proto::StepResponse {
     let out: &StepOutput = &record.output;
     let est = &out.estimates;
@@ -98,11 +158,7 @@ pub fn step_response(session_id: String, record: &StepRecord) -> proto::StepResp
         step_index: record.step_index,
         command: to_surfaces(&out.command),
         unsaturated_command: to_surfaces(&out.unsaturated),
-        saturated: Some(proto::SurfaceFlags {
-            aileron: out.saturated[0],
-            elevator: out.saturated[1],
-            rudder: out.saturated[2],
-        }),
+        saturated: Some(surface_flags(&out.saturated)),
         estimates: Some(proto::Estimates {
             attitude: to_attitude(&est.attitude),
             rates: to_body_rates(&est.rates),

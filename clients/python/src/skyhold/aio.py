@@ -248,16 +248,11 @@ class AsyncSession:
     ) -> pb.StepRequest:
         """As `Session.request` (the event loop is single-threaded, so no lock)."""
         self._last_sequence += 1
-        return convert.step_request(
-            self.session_id,
-            self._last_sequence,
-            dt,
-            attitude,
-            reference,
-            gyro=gyro,
-            airspeed=airspeed,
-            reference_rates=reference_rates,
+        request = pb.StepRequest()
+        convert.fill_step_request(
+            request, self.session_id, self._last_sequence, dt, attitude, reference, gyro, airspeed, reference_rates
         )
+        return request
 
     async def step(
         self,
@@ -364,7 +359,7 @@ class AsyncStepStream:
         return self._lockstep.reconnects
 
     async def send(self, request: pb.StepRequest) -> StepResult:
-        return _result(request, await self._lockstep.exchange(pb.StepStreamRequest(step=request)))
+        return _result(request.session_id, request.sequence, await self._lockstep.exchange(pb.StepStreamRequest(step=request)))
 
     async def step(
         self,
@@ -377,8 +372,14 @@ class AsyncStepStream:
         airspeed: Optional[float] = None,
         reference_rates: Optional[Vector] = None,
     ) -> StepResult:
-        request = session.request(dt, attitude, reference, gyro=gyro, airspeed=airspeed, reference_rates=reference_rates)
-        return await self.send(request)
+        # Built inside its stream message, as `StepStream.step` does.
+        message = pb.StepStreamRequest()
+        session._last_sequence += 1
+        session_id, sequence = session.session_id, session._last_sequence
+        convert.fill_step_request(
+            message.step, session_id, sequence, dt, attitude, reference, gyro, airspeed, reference_rates
+        )
+        return _result(session_id, sequence, await self._lockstep.exchange(message))
 
     async def close(self) -> None:
         await self._lockstep.close()

@@ -242,19 +242,16 @@ class Session:
     ) -> pb.StepRequest:
         """A `StepRequest` carrying this session's next sequence number (for
         `Client.step_batch` or to send yourself). Each call takes a new number."""
+        request = pb.StepRequest()
+        convert.fill_step_request(
+            request, self.session_id, self._take_sequence(), dt, attitude, reference, gyro, airspeed, reference_rates
+        )
+        return request
+
+    def _take_sequence(self) -> int:
         with self._lock:
             self._last_sequence += 1
-            sequence = self._last_sequence
-        return convert.step_request(
-            self.session_id,
-            sequence,
-            dt,
-            attitude,
-            reference,
-            gyro=gyro,
-            airspeed=airspeed,
-            reference_rates=reference_rates,
-        )
+            return self._last_sequence
 
     def step(
         self,

@@ -50,7 +50,7 @@ def kind_name(value: int) -> str:
 
 
 def _three(value: Any, name: str) -> tuple[float, float, float]:
-    if isinstance(value, np.ndarray):
+    if type(value) is not tuple and isinstance(value, np.ndarray):
         value = value.tolist()
     try:
         x, y, z = value
@@ -77,13 +77,6 @@ def body_rates(value: Vector, name: str = "gyro") -> types_pb2.BodyRates:
     return types_pb2.BodyRates(p=p, q=q, r=r)
 
 
-def _set_attitude(target: types_pb2.Attitude, value: Vector, name: str) -> None:
-    if isinstance(value, types_pb2.Attitude):
-        target.CopyFrom(value)
-    else:
-        target.roll, target.pitch, target.yaw = _three(value, name)
-
-
 def step_request(
     session_id: str,
     sequence: int,
@@ -96,22 +89,61 @@ def step_request(
     reference_rates: Optional[Vector] = None,
 ) -> control_service_pb2.StepRequest:
     """A `StepRequest`; the optional inputs are left unset when None."""
-    # Fields are filled in place: building sub-messages and copying them in
-    # costs twice as much, and this runs once per step.
-    request = control_service_pb2.StepRequest(session_id=session_id, sequence=sequence, dt=float(dt))
-    _set_attitude(request.attitude, attitude_, "attitude")
-    _set_attitude(request.reference, reference, "reference")
-    if gyro is not None:
-        if isinstance(gyro, types_pb2.BodyRates):
-            request.gyro.CopyFrom(gyro)
-        else:
-            g = request.gyro
-            g.p, g.q, g.r = _three(gyro, "gyro")
-    if airspeed is not None:
-        request.airspeed = float(airspeed)
-    if reference_rates is not None:
-        _set_attitude(request.reference_rates, reference_rates, "reference_rates")
+    request = control_service_pb2.StepRequest()
+    fill_step_request(
+        request, session_id, sequence, dt, attitude_, reference, gyro, airspeed, reference_rates
+    )
     return request
+
+
+def fill_step_request(
+    request: control_service_pb2.StepRequest,
+    session_id: str,
+    sequence: int,
+    dt: float,
+    attitude_: Vector,
+    reference: Vector,
+    gyro: Optional[Vector],
+    airspeed: Optional[float],
+    reference_rates: Optional[Vector],
+) -> None:
+    """Fills an empty `StepRequest` in place (also one inside a stream message,
+    which saves copying it in). Values are checked before anything is set."""
+    # Converting first keeps a bad vector from leaving a half-filled message;
+    # filling in place costs half of building sub-messages and copying them,
+    # and this runs once per step.
+    dt = float(dt)
+    att = attitude_ if isinstance(attitude_, types_pb2.Attitude) else _three(attitude_, "attitude")
+    ref = reference if isinstance(reference, types_pb2.Attitude) else _three(reference, "reference")
+    rates = gyro if gyro is None or isinstance(gyro, types_pb2.BodyRates) else _three(gyro, "gyro")
+    speed = None if airspeed is None else float(airspeed)
+    ref_rates = (
+        reference_rates
+        if reference_rates is None or isinstance(reference_rates, types_pb2.Attitude)
+        else _three(reference_rates, "reference_rates")
+    )
+    request.session_id = session_id
+    request.sequence = sequence
+    request.dt = dt
+    _put_attitude(request.attitude, att)
+    _put_attitude(request.reference, ref)
+    if rates is not None:
+        if isinstance(rates, tuple):
+            g = request.gyro
+            g.p, g.q, g.r = rates
+        else:
+            request.gyro.CopyFrom(rates)
+    if speed is not None:
+        request.airspeed = speed
+    if ref_rates is not None:
+        _put_attitude(request.reference_rates, ref_rates)
+
+
+def _put_attitude(target: types_pb2.Attitude, value: Union[tuple[float, float, float], types_pb2.Attitude]) -> None:
+    if isinstance(value, tuple):
+        target.roll, target.pitch, target.yaw = value
+    else:
+        target.CopyFrom(value)
 
 
 def controller_config(kind: str, config: ConfigLike) -> Optional[config_pb2.ControllerConfig]:

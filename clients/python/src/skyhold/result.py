@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
+import struct
 from dataclasses import dataclass, field
-from typing import Any, Union
+from typing import TYPE_CHECKING, Any, Callable, Union
 
 import grpc
 import numpy as np
@@ -20,7 +21,9 @@ class StepResult:
     `command`, `unsaturated_command` and `saturated` are ordered
     (aileron, elevator, rudder); attitude-like arrays (roll, pitch, yaw);
     rate-like arrays (p, q, r); `effectiveness` is G_hat with rows p, q, r
-    and columns aileron, elevator, rudder. `raw` is the `StepResponse`.
+    and columns aileron, elevator, rudder. `raw` is the `StepResponse`; the
+    other fields are read from it on first access, so leave it unmodified
+    (copy it first to change it).
     """
 
     session_id: str
@@ -44,53 +47,23 @@ class StepResult:
 
     @classmethod
     def from_proto(cls, response: control_service_pb2.StepResponse) -> "StepResult":
-        # One array for all 42 numbers, handed out as read-only views: a
-        # tenth of the cost of an array per vector, which matters in batches.
-        e = response.estimates
-        c, u, a, w, f = response.command, response.unsaturated_command, e.attitude, e.rates, e.sensor_fault
-        k, d, z1, z2, t = e.kinematic_disturbance, e.dynamic_disturbance, e.auxiliary.zeta1, e.auxiliary.zeta2, response.tracking_error
-        g = e.effectiveness
-        gp, gq, gr = g.p, g.q, g.r
-        flat = np.array(
-            (
-                c.aileron, c.elevator, c.rudder,
-                u.aileron, u.elevator, u.rudder,
-                a.roll, a.pitch, a.yaw,
-                w.p, w.q, w.r,
-                f.roll, f.pitch, f.yaw,
-                k.roll, k.pitch, k.yaw,
-                d.p, d.q, d.r,
-                z1.roll, z1.pitch, z1.yaw,
-                z2.p, z2.q, z2.r,
-                t.roll, t.pitch, t.yaw,
-                gp.aileron, gp.elevator, gp.rudder,
-                gq.aileron, gq.elevator, gq.rudder,
-                gr.aileron, gr.elevator, gr.rudder,
-            ),
-            dtype=float,
-        )
-        flat.flags.writeable = False
-        flags = response.saturated
-        return cls(
-            session_id=response.session_id,
-            sequence=response.sequence,
-            step_index=response.step_index,
-            command=flat[0:3],
-            unsaturated_command=flat[3:6],
-            saturated=(flags.aileron, flags.elevator, flags.rudder),
-            attitude=flat[6:9],
-            rates=flat[9:12],
-            sensor_fault=flat[12:15],
-            kinematic_disturbance=flat[15:18],
-            dynamic_disturbance=flat[18:21],
-            zeta1=flat[21:24],
-            zeta2=flat[24:27],
-            effectiveness=flat[30:39].reshape(3, 3),
-            fault_observable=response.fault_observable,
-            tracking_error=flat[27:30],
-            compute_time_ns=response.compute_time_ns,
-            raw=response,
-        )
+        # Fields are read from `raw` on first access and kept: reading all 42
+        # numbers out of the message costs ~15 us, most of a stream step's own
+        # Python time, while a control loop usually wants `command` alone.
+        result = object.__new__(cls)
+        result.__dict__["raw"] = response
+        return result
+
+    if not TYPE_CHECKING:  # so that type checkers still flag unknown attributes
+
+        def __getattr__(self, name: str) -> Any:
+            # Only called for a field not read yet (frozen: nothing else writes).
+            build = _FIELDS.get(name)
+            state = self.__dict__
+            if build is None or "raw" not in state:
+                raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+            value = state[name] = build(state["raw"])
+            return value
 
     def __eq__(self, other: object) -> bool:
         """Equal when every field but `compute_time_ns` is bit-identical."""
@@ -99,6 +72,57 @@ class StepResult:
         return same_response(self.raw, other.raw)
 
     __hash__ = None  # type: ignore[assignment]
+
+
+# Read-only arrays straight from packed bytes: np.frombuffer of immutable
+# bytes is read-only already, and this is a third of the cost of np.array
+# followed by clearing the writeable flag.
+_pack3 = struct.Struct("=3d").pack
+_pack9 = struct.Struct("=9d").pack
+
+
+def _surfaces(m: Any) -> np.ndarray:
+    return np.frombuffer(_pack3(m.aileron, m.elevator, m.rudder))
+
+
+def _angles(m: Any) -> np.ndarray:
+    return np.frombuffer(_pack3(m.roll, m.pitch, m.yaw))
+
+
+def _rates(m: Any) -> np.ndarray:
+    return np.frombuffer(_pack3(m.p, m.q, m.r))
+
+
+def _effectiveness(g: Any) -> np.ndarray:
+    p, q, r = g.p, g.q, g.r
+    return np.frombuffer(
+        _pack9(p.aileron, p.elevator, p.rudder, q.aileron, q.elevator, q.rudder, r.aileron, r.elevator, r.rudder)
+    ).reshape(3, 3)
+
+
+def _flags(f: Any) -> tuple[bool, bool, bool]:
+    return (f.aileron, f.elevator, f.rudder)
+
+
+_FIELDS: dict[str, Callable[[Any], Any]] = {
+    "session_id": lambda r: r.session_id,
+    "sequence": lambda r: r.sequence,
+    "step_index": lambda r: r.step_index,
+    "command": lambda r: _surfaces(r.command),
+    "unsaturated_command": lambda r: _surfaces(r.unsaturated_command),
+    "saturated": lambda r: _flags(r.saturated),
+    "attitude": lambda r: _angles(r.estimates.attitude),
+    "rates": lambda r: _rates(r.estimates.rates),
+    "sensor_fault": lambda r: _angles(r.estimates.sensor_fault),
+    "kinematic_disturbance": lambda r: _angles(r.estimates.kinematic_disturbance),
+    "dynamic_disturbance": lambda r: _rates(r.estimates.dynamic_disturbance),
+    "zeta1": lambda r: _angles(r.estimates.auxiliary.zeta1),
+    "zeta2": lambda r: _rates(r.estimates.auxiliary.zeta2),
+    "effectiveness": lambda r: _effectiveness(r.estimates.effectiveness),
+    "fault_observable": lambda r: r.fault_observable,
+    "tracking_error": lambda r: _angles(r.tracking_error),
+    "compute_time_ns": lambda r: r.compute_time_ns,
+}
 
 
 def same_response(a: control_service_pb2.StepResponse, b: control_service_pb2.StepResponse) -> bool:

@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Any, Callable, Iterable, Optional
 
 import grpc
 
-from skyhold.convert import Vector
+from skyhold.convert import Vector, fill_step_request
 from skyhold.errors import Cancelled, DeadlineExceeded, SkyholdError, Unavailable, from_rpc_error, from_step_error
 from skyhold.result import BatchResult, StepResult, batch_results
 from skyhold.retry import call_with_retry
@@ -25,6 +25,7 @@ if TYPE_CHECKING:
     from skyhold.client import Client, Session
 
 _END = object()
+_monotonic = time.monotonic
 
 
 class _Lockstep:
@@ -80,35 +81,51 @@ class _Lockstep:
         with self._exchange_lock:
             if self._closed.is_set():
                 raise ValueError("the stream is closed")
-            first = [True]
+            # The first attempt runs inline (no closure, no retry state): this
+            # is every step but the rare one that meets a broken stream.
+            try:
+                return self._attempt(message)
+            except SkyholdError as error:
+                failure = error
+            return self._retry(message, failure)
 
-            def attempt() -> Any:
-                if not first[0]:
-                    self.reconnects += 1
-                first[0] = False
-                if self._call is None:
-                    self._open()
-                assert self._requests is not None
-                call = self._call
-                self._waiting_since = time.monotonic()
-                self._requests.put(message)
-                try:
-                    return next(call)
-                except StopIteration:
-                    self._drop()
-                    raise Unavailable("the server ended the stream") from None
-                except grpc.RpcError as error:
-                    timed_out = self._timed_out_call is call
-                    self._drop()
-                    if timed_out:
-                        raise DeadlineExceeded(f"no answer within step_timeout={self.step_timeout} s") from None
-                    if self._closed.is_set():
-                        raise Cancelled("the stream was closed") from None
-                    raise from_rpc_error(error) from None
-                finally:
-                    self._waiting_since = None
+    def _retry(self, message: Any, failure: SkyholdError) -> Any:
+        """Goes on after a failed first attempt, as `call_with_retry` would
+        have: the same policy, and every further attempt is a reconnect."""
+        pending: list[Optional[SkyholdError]] = [failure]
 
-            return call_with_retry(self._client.retry, attempt)
+        def attempt() -> Any:
+            error = pending[0]
+            if error is not None:
+                pending[0] = None
+                raise error
+            self.reconnects += 1
+            return self._attempt(message)
+
+        return call_with_retry(self._client.retry, attempt)
+
+    def _attempt(self, message: Any) -> Any:
+        if self._call is None:
+            self._open()
+        call, requests = self._call, self._requests
+        assert requests is not None
+        self._waiting_since = _monotonic()
+        requests.put(message)
+        try:
+            return next(call)
+        except StopIteration:
+            self._drop()
+            raise Unavailable("the server ended the stream") from None
+        except grpc.RpcError as error:
+            timed_out = self._timed_out_call is call
+            self._drop()
+            if timed_out:
+                raise DeadlineExceeded(f"no answer within step_timeout={self.step_timeout} s") from None
+            if self._closed.is_set():
+                raise Cancelled("the stream was closed") from None
+            raise from_rpc_error(error) from None
+        finally:
+            self._waiting_since = None
 
     def close(self) -> None:
         """Half-closes the stream and waits (up to step_timeout) for the server to end it."""
@@ -128,19 +145,37 @@ class _Lockstep:
                 call.cancel()
 
 
-def _result(request: pb.StepRequest, response: pb.StepStreamResponse) -> StepResult:
+def _result(session_id: str, sequence: int, response: pb.StepStreamResponse) -> StepResult:
     which = response.WhichOneof("result")
     if which == "error":
         raise from_step_error(response.error)
     if which != "step":
         raise SkyholdError("the server answered an empty stream response", code=grpc.StatusCode.INTERNAL)
     step = response.step
-    if step.session_id != request.session_id or step.sequence != request.sequence:
+    if step.sequence != sequence or step.session_id != session_id:
         raise SkyholdError(
-            f"out of order: sent {request.session_id}#{request.sequence}, got {step.session_id}#{step.sequence}",
+            f"out of order: sent {session_id}#{sequence}, got {step.session_id}#{step.sequence}",
             code=grpc.StatusCode.INTERNAL,
         )
     return StepResult.from_proto(step)
+
+
+def _step(
+    lockstep: _Lockstep,
+    session: "Session",
+    dt: float,
+    attitude: Vector,
+    reference: Vector,
+    gyro: Optional[Vector],
+    airspeed: Optional[float],
+    reference_rates: Optional[Vector],
+) -> StepResult:
+    # The request is built inside its stream message rather than built and
+    # copied in: `Session.request` followed by `send` costs twice as much.
+    message = pb.StepStreamRequest()
+    session_id, sequence = session.session_id, session._take_sequence()
+    fill_step_request(message.step, session_id, sequence, dt, attitude, reference, gyro, airspeed, reference_rates)
+    return _result(session_id, sequence, lockstep.exchange(message))
 
 
 class StepStream:
@@ -162,7 +197,7 @@ class StepStream:
 
     def send(self, request: pb.StepRequest) -> StepResult:
         """Sends one prepared request (see `Session.request`) and waits for its answer."""
-        return _result(request, self._lockstep.exchange(pb.StepStreamRequest(step=request)))
+        return _result(request.session_id, request.sequence, self._lockstep.exchange(pb.StepStreamRequest(step=request)))
 
     def step(
         self,
@@ -176,8 +211,7 @@ class StepStream:
         reference_rates: Optional[Vector] = None,
     ) -> StepResult:
         """Steps `session` once over this stream (arguments as `Session.step`)."""
-        request = session.request(dt, attitude, reference, gyro=gyro, airspeed=airspeed, reference_rates=reference_rates)
-        return self.send(request)
+        return _step(self._lockstep, session, dt, attitude, reference, gyro, airspeed, reference_rates)
 
     def close(self) -> None:
         self._lockstep.close()
@@ -189,6 +223,7 @@ class SessionStream:
     def __init__(self, session: "Session", *, step_timeout: Optional[float] = None, stream_timeout: float = 3600.0) -> None:
         self.session = session
         self._stream = StepStream(session.client, step_timeout=step_timeout, stream_timeout=stream_timeout)
+        self._lockstep = self._stream._lockstep
 
     def __enter__(self) -> "SessionStream":
         return self
@@ -214,9 +249,7 @@ class SessionStream:
         reference_rates: Optional[Vector] = None,
     ) -> StepResult:
         """Steps once; same arguments, result and errors as `Session.step`."""
-        return self._stream.step(
-            self.session, dt, attitude, reference, gyro=gyro, airspeed=airspeed, reference_rates=reference_rates
-        )
+        return _step(self._lockstep, self.session, dt, attitude, reference, gyro, airspeed, reference_rates)
 
     def close(self) -> None:
         self._stream.close()

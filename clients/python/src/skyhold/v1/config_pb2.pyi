@@ -432,6 +432,11 @@ class FaultObserverConfig(_message.Message):
     ETA_FIELD_NUMBER: _builtins.int
     EPSILON_FIELD_NUMBER: _builtins.int
     RATE_FIELD_NUMBER: _builtins.int
+    REFERENCE_WINDOW_FIELD_NUMBER: _builtins.int
+    reference_window: _builtins.float
+    """Healthy period over which the start of the gyro-propagated reference
+    attitude is averaged, s.
+    """
     @_builtins.property
     def iota(self) -> Global___Axes: ...
     @_builtins.property
@@ -447,12 +452,15 @@ class FaultObserverConfig(_message.Message):
         eta: Global___Axes | None = ...,
         epsilon: Global___Axes | None = ...,
         rate: Global___Axes | None = ...,
+        reference_window: _builtins.float | None = ...,
     ) -> None: ...
-    _HasFieldArgType: _TypeAlias = _typing.Literal["epsilon", b"epsilon", "eta", b"eta", "iota", b"iota", "rate", b"rate"]  # noqa: Y015
+    _HasFieldArgType: _TypeAlias = _typing.Literal["_reference_window", b"_reference_window", "epsilon", b"epsilon", "eta", b"eta", "iota", b"iota", "rate", b"rate", "reference_window", b"reference_window"]  # noqa: Y015
     def HasField(self, field_name: _HasFieldArgType) -> _builtins.bool: ...
-    _ClearFieldArgType: _TypeAlias = _typing.Literal["epsilon", b"epsilon", "eta", b"eta", "iota", b"iota", "rate", b"rate"]  # noqa: Y015
+    _ClearFieldArgType: _TypeAlias = _typing.Literal["_reference_window", b"_reference_window", "epsilon", b"epsilon", "eta", b"eta", "iota", b"iota", "rate", b"rate", "reference_window", b"reference_window"]  # noqa: Y015
     def ClearField(self, field_name: _ClearFieldArgType) -> None: ...
-    def WhichOneof(self, oneof_group: _Never) -> None: ...
+    _WhichOneofReturnType__reference_window: _TypeAlias = _typing.Literal["reference_window"]  # noqa: Y015
+    _WhichOneofArgType__reference_window: _TypeAlias = _typing.Literal["_reference_window", b"_reference_window"]  # noqa: Y015
+    def WhichOneof(self, oneof_group: _WhichOneofArgType__reference_window) -> _WhichOneofReturnType__reference_window | None: ...
 
 Global___FaultObserverConfig: _TypeAlias = FaultObserverConfig  # noqa: Y015
 

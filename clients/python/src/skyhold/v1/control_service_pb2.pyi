@@ -52,6 +52,38 @@ CONTROLLER_KIND_CASCADE: ControllerKind.ValueType  # 3
 """A PX4-like attitude P + rate PI/FF cascade."""
 Global___ControllerKind: _TypeAlias = ControllerKind  # noqa: Y015
 
+class _ResponseView:
+    ValueType = _typing.NewType("ValueType", _builtins.int)
+    V: _TypeAlias = ValueType  # noqa: Y015
+
+class _ResponseViewEnumTypeWrapper(_enum_type_wrapper._EnumTypeWrapper[_ResponseView.ValueType], _builtins.type):
+    DESCRIPTOR: _descriptor.EnumDescriptor
+    RESPONSE_VIEW_UNSPECIFIED: _ResponseView.ValueType  # 0
+    """The same as RESPONSE_VIEW_FULL."""
+    RESPONSE_VIEW_FULL: _ResponseView.ValueType  # 1
+    """Every field of StepResponse."""
+    RESPONSE_VIEW_COMMANDS: _ResponseView.ValueType  # 2
+    """Only what a vehicle needs to fly: session_id, sequence, step_index,
+    command, saturated, fault_observable and compute_time_ns. The other
+    fields (unsaturated_command, estimates, tracking_error) are left unset;
+    the step itself is the same as in the full view.
+    """
+
+class ResponseView(_ResponseView, metaclass=_ResponseViewEnumTypeWrapper):
+    """Which fields of each StepResponse a batch answers with."""
+
+RESPONSE_VIEW_UNSPECIFIED: ResponseView.ValueType  # 0
+"""The same as RESPONSE_VIEW_FULL."""
+RESPONSE_VIEW_FULL: ResponseView.ValueType  # 1
+"""Every field of StepResponse."""
+RESPONSE_VIEW_COMMANDS: ResponseView.ValueType  # 2
+"""Only what a vehicle needs to fly: session_id, sequence, step_index,
+command, saturated, fault_observable and compute_time_ns. The other
+fields (unsaturated_command, estimates, tracking_error) are left unset;
+the step itself is the same as in the full view.
+"""
+Global___ResponseView: _TypeAlias = ResponseView  # noqa: Y015
+
 @_typing.final
 class SessionInfo(_message.Message):
     DESCRIPTOR: _descriptor.Descriptor
@@ -562,6 +594,11 @@ class StepBatchRequest(_message.Message):
     DESCRIPTOR: _descriptor.Descriptor
 
     STEPS_FIELD_NUMBER: _builtins.int
+    VIEW_FIELD_NUMBER: _builtins.int
+    view: Global___ResponseView.ValueType
+    """The fields every step response of this batch carries. A retried step
+    (its sequence re-sent) answers its cached step in the view asked now.
+    """
     @_builtins.property
     def steps(self) -> _containers.RepeatedCompositeFieldContainer[Global___StepRequest]:
         """Each step names its own session; a session appears at most once."""
@@ -570,10 +607,11 @@ class StepBatchRequest(_message.Message):
         self,
         *,
         steps: _abc.Iterable[Global___StepRequest] | None = ...,
+        view: Global___ResponseView.ValueType = ...,
     ) -> None: ...
     _HasFieldArgType: _TypeAlias = _Never  # noqa: Y015
     def HasField(self, field_name: _HasFieldArgType) -> _builtins.bool: ...
-    _ClearFieldArgType: _TypeAlias = _typing.Literal["steps", b"steps"]  # noqa: Y015
+    _ClearFieldArgType: _TypeAlias = _typing.Literal["steps", b"steps", "view", b"view"]  # noqa: Y015
     def ClearField(self, field_name: _ClearFieldArgType) -> None: ...
     def WhichOneof(self, oneof_group: _Never) -> None: ...
 
