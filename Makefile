@@ -26,9 +26,13 @@ test: rust-test python-test
 rust-test:
 	$(CARGO) test --release --no-fail-fast
 
+# The server binary the Python tests start is the one `cargo test` builds
+# (dev-dependencies change the feature set, so a plain `cargo build` would
+# compile every dependency a second time).
 python-test:
 	@if [ -f clients/python/Makefile ]; then \
-		$(MAKE) -C clients/python test; \
+		$(CARGO) test --release --no-run && \
+		SKYHOLD_BIN=$(CURDIR)/target/release/skyhold $(MAKE) -C clients/python test; \
 	else \
 		echo "clients/python has no Makefile: Python client tests skipped"; \
 	fi

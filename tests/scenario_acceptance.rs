@@ -129,12 +129,7 @@ fn default_composite_meets_the_acceptance_over_eight_seeds() {
     );
 }
 
-// Known failure, kept asserting the threshold: without a gyro the
-// attitude-only observer lags the gust, roll passes the 22 deg sensor range and
-// the aircraft is lost at about 3.3 s on every seed (docs/scenario.md).
-// Run it with `cargo test --release --test scenario_acceptance -- --ignored`.
 #[test]
-#[ignore = "known failure: the composite loses the aircraft without a gyro (docs/scenario.md)"]
 fn without_gyro_the_fault_is_unobservable_and_the_error_stays_within_the_drift() {
     let mut scenario = Scenario::paper();
     scenario.gyro = false;

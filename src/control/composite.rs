@@ -165,6 +165,10 @@ impl CompositeState {
             self.initialised = true;
         }
 
+        // Without a gyro the observer is the only rate source and needs its
+        // own, faster injection gains (see `StateObserverConfig::c1_no_gyro`).
+        let observer_cfg = cfg.observer.effective(gyro.is_some());
+
         // Propagate every estimate over the past interval.
         let fault_observable = self.fault.update(&cfg.fault, &y, gyro, &gate, dt);
         let s_hat = self.fault.estimate;
@@ -186,7 +190,7 @@ impl CompositeState {
             ytil: &ytil,
             gyro,
         };
-        self.observer.update(&cfg.observer, &drive, dt);
+        self.observer.update(&observer_cfg, &drive, dt);
         let x1_hat = self.observer.x1_hat;
         let x2_hat = self.observer.x2_hat;
 
@@ -210,7 +214,7 @@ impl CompositeState {
         let k2 = if gyro.is_some() {
             k2
         } else {
-            k2.zip_map(&axes(&cfg.observer.c1), |k, c| k.min(0.5 * c))
+            k2.zip_map(&axes(&observer_cfg.c1), |k, c| k.min(0.5 * c))
         };
         self.dynamic_do.update(&k2, &x2_hat, &m2, dt, false);
 
@@ -255,8 +259,8 @@ impl CompositeState {
         let zeta2 = self.auxiliary.zeta2;
         let d1_hat = self.kinematic_do.estimate;
         let d2_hat = self.dynamic_do.estimate;
-        let c1 = axes(&cfg.observer.c1);
-        let c2 = axes(&cfg.observer.c2);
+        let c1 = axes(&observer_cfg.c1);
+        let c2 = axes(&observer_cfg.c2);
         let tracking_error = wrap_vector(x1_hat - reference);
         let e1 = tracking_error - zeta1;
         let (g1, g1_inv) = kinematics(&cfg.kinematics, &x1_hat);

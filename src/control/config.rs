@@ -103,6 +103,46 @@ pub struct StateObserverConfig {
     pub c2: Axes,
     /// Injection gain of the rate-gyro error into x2_hat (used when a gyro is given).
     pub gyro_gain: Axes,
+    /// c1 and c2 on steps without gyro rates. The observer is then the only
+    /// rate source, so it must be much faster than with a gyro: the error
+    /// poles are the roots of `s^2 + c1 s + c2` (the defaults place them at
+    /// 15 rad/s with damping 0.7).
+    #[serde(default = "default_c1_no_gyro")]
+    pub c1_no_gyro: Axes,
+    #[serde(default = "default_c2_no_gyro")]
+    pub c2_no_gyro: Axes,
+}
+
+fn default_c1_no_gyro() -> Axes {
+    Axes {
+        roll: 21.0,
+        pitch: 21.0,
+        yaw: 21.0,
+    }
+}
+
+fn default_c2_no_gyro() -> Axes {
+    Axes {
+        roll: 225.0,
+        pitch: 225.0,
+        yaw: 225.0,
+    }
+}
+
+impl StateObserverConfig {
+    /// The gains in effect on a step with (`gyro`) or without gyro rates:
+    /// without, c1 and c2 are their no-gyro values.
+    pub fn effective(&self, gyro: bool) -> Self {
+        if gyro {
+            *self
+        } else {
+            Self {
+                c1: self.c1_no_gyro,
+                c2: self.c2_no_gyro,
+                ..*self
+            }
+        }
+    }
 }
 
 /// Per-axis RBF networks on `Z = (x1_hat_i, x2_hat_i)`,

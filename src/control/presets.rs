@@ -99,6 +99,8 @@ pub fn composite_default() -> CompositeConfig {
             c1: same(4.0),
             c2: same(4.0),
             gyro_gain: same(50.0),
+            c1_no_gyro: same(21.0),
+            c2_no_gyro: same(225.0),
         },
         rbf: RbfConfig {
             attitude_centres: 7,

@@ -149,6 +149,8 @@ fn composite(c: &mut Checker, cfg: &CompositeConfig) {
     c.axes("observer.c1", &o.c1, Checker::positive);
     c.axes("observer.c2", &o.c2, Checker::non_negative);
     c.axes("observer.gyro_gain", &o.gyro_gain, Checker::non_negative);
+    c.axes("observer.c1_no_gyro", &o.c1_no_gyro, Checker::positive);
+    c.axes("observer.c2_no_gyro", &o.c2_no_gyro, Checker::non_negative);
     let r = &cfg.rbf;
     for (name, n) in [
         ("rbf.attitude_centres", r.attitude_centres),

@@ -50,7 +50,7 @@ mirror!(SurfaceLimits { ; aileron, elevator, rudder });
 mirror!(SensorRange { ; roll, pitch, yaw });
 mirror!(SurfaceRow { aileron, elevator, rudder ; });
 mirror!(EffectivenessMatrix { ; p, q, r });
-mirror!(StateObserverConfig { ; a1, a2, c1, c2, gyro_gain });
+mirror!(StateObserverConfig { ; a1, a2, c1, c2, gyro_gain, c1_no_gyro, c2_no_gyro });
 mirror!(RbfConfig {
     attitude_centres, rate_centres, attitude_span, rate_span, width,
     gamma1, gamma2, sigma1, sigma2, weight_limit ;

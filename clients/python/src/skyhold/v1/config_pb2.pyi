@@ -310,6 +310,8 @@ class StateObserverConfig(_message.Message):
     C1_FIELD_NUMBER: _builtins.int
     C2_FIELD_NUMBER: _builtins.int
     GYRO_GAIN_FIELD_NUMBER: _builtins.int
+    C1_NO_GYRO_FIELD_NUMBER: _builtins.int
+    C2_NO_GYRO_FIELD_NUMBER: _builtins.int
     @_builtins.property
     def a1(self) -> Global___Axes: ...
     @_builtins.property
@@ -320,6 +322,12 @@ class StateObserverConfig(_message.Message):
     def c2(self) -> Global___Axes: ...
     @_builtins.property
     def gyro_gain(self) -> Global___Axes: ...
+    @_builtins.property
+    def c1_no_gyro(self) -> Global___Axes:
+        """c1 and c2 on steps without gyro rates (the observer is then the only rate source)."""
+
+    @_builtins.property
+    def c2_no_gyro(self) -> Global___Axes: ...
     def __init__(
         self,
         *,
@@ -328,10 +336,12 @@ class StateObserverConfig(_message.Message):
         c1: Global___Axes | None = ...,
         c2: Global___Axes | None = ...,
         gyro_gain: Global___Axes | None = ...,
+        c1_no_gyro: Global___Axes | None = ...,
+        c2_no_gyro: Global___Axes | None = ...,
     ) -> None: ...
-    _HasFieldArgType: _TypeAlias = _typing.Literal["a1", b"a1", "a2", b"a2", "c1", b"c1", "c2", b"c2", "gyro_gain", b"gyro_gain"]  # noqa: Y015
+    _HasFieldArgType: _TypeAlias = _typing.Literal["a1", b"a1", "a2", b"a2", "c1", b"c1", "c1_no_gyro", b"c1_no_gyro", "c2", b"c2", "c2_no_gyro", b"c2_no_gyro", "gyro_gain", b"gyro_gain"]  # noqa: Y015
     def HasField(self, field_name: _HasFieldArgType) -> _builtins.bool: ...
-    _ClearFieldArgType: _TypeAlias = _typing.Literal["a1", b"a1", "a2", b"a2", "c1", b"c1", "c2", b"c2", "gyro_gain", b"gyro_gain"]  # noqa: Y015
+    _ClearFieldArgType: _TypeAlias = _typing.Literal["a1", b"a1", "a2", b"a2", "c1", b"c1", "c1_no_gyro", b"c1_no_gyro", "c2", b"c2", "c2_no_gyro", b"c2_no_gyro", "gyro_gain", b"gyro_gain"]  # noqa: Y015
     def ClearField(self, field_name: _ClearFieldArgType) -> None: ...
     def WhichOneof(self, oneof_group: _Never) -> None: ...
 
