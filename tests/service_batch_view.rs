@@ -5,7 +5,7 @@
 
 mod common;
 
-use common::{TestServer, comparable, create, step_request, violated_fields};
+use common::{TestServer, comparable, create, session_info, step_request, violated_fields};
 use prost::Message;
 use skyhold::proto::control_service_client::ControlServiceClient;
 use skyhold::proto::{self, ControllerKind, ResponseView, step_batch_result};
@@ -66,15 +66,7 @@ async fn step_batch(
 }
 
 async fn step_count(client: &mut ControlServiceClient<Channel>, id: &str) -> (u64, u64) {
-    let info = client
-        .get_session(proto::GetSessionRequest {
-            session_id: id.into(),
-        })
-        .await
-        .unwrap()
-        .into_inner()
-        .session
-        .unwrap();
+    let info = session_info(client, id).await;
     (info.step_count, info.last_sequence)
 }
 

@@ -4,7 +4,8 @@
 mod common;
 
 use common::{
-    TestServer, comparable, create, create_request, step_request, stream_step, violated_fields,
+    TestServer, comparable, create, create_request, session_info, step_request, stream_step,
+    violated_fields,
 };
 use skyhold::proto;
 use skyhold::proto::controller_config::Kind;
@@ -110,15 +111,7 @@ async fn every_invalid_step_value_is_named_and_leaves_the_session_bit_for_bit() 
             .expect("precondition details");
         assert_eq!(precondition.violations[0].subject, "sequence");
 
-        let info = client
-            .get_session(proto::GetSessionRequest {
-                session_id: id.clone(),
-            })
-            .await
-            .unwrap()
-            .into_inner()
-            .session
-            .unwrap();
+        let info = session_info(&mut client, &id).await;
         assert_eq!((info.step_count, info.last_sequence), (10, 10));
         for k in 11..=30 {
             let mut a = comparable(
@@ -385,15 +378,7 @@ async fn a_batch_past_the_limit_is_invalid_on_steps() {
     assert_eq!(status.code(), Code::InvalidArgument);
     assert_eq!(violated_fields(&status), ["steps"]);
     // Nothing was stepped.
-    let info = client
-        .get_session(proto::GetSessionRequest {
-            session_id: "b".into(),
-        })
-        .await
-        .unwrap()
-        .into_inner()
-        .session
-        .unwrap();
+    let info = session_info(&mut client, "b").await;
     assert_eq!(info.step_count, 0);
     server.stop().await;
 }
@@ -409,15 +394,7 @@ async fn duplicate_id_is_already_exists_and_keeps_the_first_session() {
         .await
         .unwrap_err();
     assert_eq!(status.code(), Code::AlreadyExists);
-    let info = client
-        .get_session(proto::GetSessionRequest {
-            session_id: "dup".into(),
-        })
-        .await
-        .unwrap()
-        .into_inner()
-        .session
-        .unwrap();
+    let info = session_info(&mut client, "dup").await;
     assert_eq!(
         (info.kind, info.step_count),
         (ControllerKind::Composite as i32, 1)

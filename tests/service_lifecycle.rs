@@ -5,7 +5,7 @@ mod common;
 
 use std::time::Duration;
 
-use common::{TestServer, comparable, create, create_request, step_request};
+use common::{TestServer, comparable, create, create_request, session_info, step_request};
 use skyhold::proto;
 use skyhold::proto::ControllerKind;
 use skyhold::service::ServerOptions;
@@ -32,15 +32,7 @@ async fn whole_lifecycle() {
         assert_eq!((r.sequence, r.step_index), (k, k));
         first.push(comparable(r));
     }
-    let got = client
-        .get_session(proto::GetSessionRequest {
-            session_id: "drone-1".into(),
-        })
-        .await
-        .unwrap()
-        .into_inner()
-        .session
-        .unwrap();
+    let got = session_info(&mut client, "drone-1").await;
     assert_eq!((got.step_count, got.last_sequence), (20, 20));
     assert_eq!(got.config, info.config);
 

@@ -3,7 +3,7 @@
 
 mod common;
 
-use common::{TestServer, comparable, create, step_request, stream_step};
+use common::{TestServer, comparable, create, session_info, step_request, stream_step};
 use skyhold::proto;
 use skyhold::proto::{ControllerKind, step_batch_result, step_stream_response};
 use tokio::sync::mpsc;
@@ -117,15 +117,7 @@ async fn a_retried_sequence_answers_the_cached_response_without_stepping() {
         last
     );
     assert_eq!(client.step(changed).await.unwrap().into_inner(), last);
-    let info = client
-        .get_session(proto::GetSessionRequest {
-            session_id: "r".into(),
-        })
-        .await
-        .unwrap()
-        .into_inner()
-        .session
-        .unwrap();
+    let info = session_info(&mut client, "r").await;
     assert_eq!((info.step_count, info.last_sequence), (6, 6));
     // Gaps are allowed: the sequence only has to increase.
     let next = client
@@ -283,15 +275,7 @@ async fn a_session_steps_1000_times_over_a_stream_and_is_deleted() {
     let (mut a, b) = (comparable(last.unwrap()), comparable(unary_last.unwrap()));
     a.session_id = b.session_id.clone();
     assert_eq!(a, b);
-    let info = client
-        .get_session(proto::GetSessionRequest {
-            session_id: "long".into(),
-        })
-        .await
-        .unwrap()
-        .into_inner()
-        .session
-        .unwrap();
+    let info = session_info(&mut client, "long").await;
     assert_eq!((info.step_count, info.last_sequence), (1000, 1000));
     client
         .delete_session(proto::DeleteSessionRequest {
@@ -390,15 +374,7 @@ async fn a_batch_rejects_duplicates_and_bad_items_one_by_one() {
     );
     // The duplicate did not step x; the rejected step left y untouched.
     for (id, steps) in [("x", 1), ("y", 0)] {
-        let info = client
-            .get_session(proto::GetSessionRequest {
-                session_id: id.into(),
-            })
-            .await
-            .unwrap()
-            .into_inner()
-            .session
-            .unwrap();
+        let info = session_info(&mut client, id).await;
         assert_eq!(info.step_count, steps, "{id}");
     }
     server.stop().await;

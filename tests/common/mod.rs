@@ -142,3 +142,19 @@ pub fn violated_fields(status: &tonic::Status) -> Vec<String> {
 pub fn stream_step(step: proto::StepRequest) -> proto::StepStreamRequest {
     proto::StepStreamRequest { step: Some(step) }
 }
+
+/// The `SessionInfo` of an existing session.
+pub async fn session_info(
+    client: &mut ControlServiceClient<Channel>,
+    id: &str,
+) -> proto::SessionInfo {
+    client
+        .get_session(proto::GetSessionRequest {
+            session_id: id.to_owned(),
+        })
+        .await
+        .expect("session exists")
+        .into_inner()
+        .session
+        .expect("session info")
+}
