@@ -125,18 +125,19 @@ pub async fn serve(
             tracing::info!(grace_period = ?options.grace_period, "draining: NOT_SERVING, open streams may finish");
             health.set_not_serving::<ControlServiceServer<ControlService>>().await;
             health.set_service_status("", ServingStatus::NotServing).await;
-            if !options.drain_delay.is_zero() {
-                // Still serving (NOT_SERVING on health) until the delay ends.
-                if let Ok(result) = tokio::time::timeout(options.drain_delay, &mut server).await {
-                    return result.map_err(ServeError::from);
-                }
-            }
-            drain_tx.send(()).ok();
-            match tokio::time::timeout(options.grace_period, &mut server).await {
+            // Still serving (NOT_SERVING on health) until the drain delay ends,
+            // then no new connection or call; open streams get the grace period.
+            match tokio::time::timeout(options.drain_delay, &mut server).await {
                 Ok(result) => result.map_err(ServeError::from),
                 Err(_) => {
-                    tracing::warn!("grace period over: closing the streams still open");
-                    Ok(())
+                    drain_tx.send(()).ok();
+                    match tokio::time::timeout(options.grace_period, &mut server).await {
+                        Ok(result) => result.map_err(ServeError::from),
+                        Err(_) => {
+                            tracing::warn!("grace period over: closing the streams still open");
+                            Ok(())
+                        }
+                    }
                 }
             }
         }
