@@ -5,6 +5,9 @@
 #   make bench   reproduce docs/benchmarks.md (JSON in target/bench/)
 #   make fuzz    run every fuzz target for FUZZ_SECONDS (default 300) each
 #   make soak    the soak: SOAK_SESSIONS streaming for SOAK_SECONDS (docs/reliability.md)
+#   make sweep   every JSBSim model of the wheel and the MuJoCo Aerosonde (docs/closed_loops.md)
+#   make image   the container image, from a static binary built here (podman, no pull)
+#   make test-container  the image run read-only as non-root, tested (docs/deployment.md)
 #
 # Everything shares one release build in target/: clippy, the Rust tests, the
 # binary the tests start and the server the Python tests start.
@@ -16,7 +19,7 @@ TOOLS := target/tools
 BUF_VERSION := 1.76.0
 BUF := $(TOOLS)/node_modules/.bin/buf
 
-.PHONY: all build test rust-test python-test ci fmt-check clippy python-lint check-layers buf-lint buf-breaking serve bench fuzz fuzz-build fuzz-ci soak soak-ci
+.PHONY: all build test rust-test python-test ci fmt-check clippy python-lint check-layers buf-lint buf-breaking serve bench fuzz fuzz-build fuzz-ci soak soak-ci sweep static image test-container
 
 all: build
 
@@ -89,6 +92,31 @@ buf-breaking: $(BUF)
 serve:
 	$(CARGO) run --release -- serve $(ARGS)
 
+# The image: a static binary for this machine's architecture (glibc's
+# crt-static, which needs an explicit --target so that build scripts and
+# proc macros stay dynamic), stripped, on an empty base. The one build CI
+# adds to the shared release build; `podman build` pulls nothing.
+HOST_TRIPLE := $(shell rustc -vV 2>/dev/null | sed -n 's/^host: //p')
+# The platform's architecture as container engines name it (TARGETARCH).
+IMAGE_ARCH := $(subst aarch64,arm64,$(subst x86_64,amd64,$(shell uname -m)))
+STATIC_BIN := target/$(HOST_TRIPLE)/release/skyhold
+IMAGE ?= localhost/skyhold:latest
+
+static:
+	RUSTFLAGS="-C target-feature=+crt-static" $(CARGO) build --release --locked --target $(HOST_TRIPLE) --bin skyhold
+
+image: static
+	mkdir -p target/image/$(IMAGE_ARCH) target/image/state
+	strip -o target/image/$(IMAGE_ARCH)/skyhold $(STATIC_BIN)
+	podman build --format docker --pull=never --target prebuilt \
+		--build-arg TARGETARCH=$(IMAGE_ARCH) -t $(IMAGE) .
+
+# The image as users run it (scripts/test_container.sh): read-only, non-root,
+# a state volume, healthy, the Python compliance suite against it, a metrics
+# scrape, SIGKILL mid-stream and a resume bit for bit, a clean `podman stop`.
+test-container: image
+	SKYHOLD_BIN=$(CURDIR)/$(STATIC_BIN) scripts/test_container.sh $(IMAGE)
+
 # BENCH_DURATION=2 or BENCH_ONLY="stream batch" to narrow it.
 bench:
 	scripts/bench.sh
@@ -137,3 +165,8 @@ soak:
 
 soak-ci:
 	$(MAKE) soak SOAK_SECONDS=$(SOAK_CI_SECONDS) SOAK_SESSIONS=$(SOAK_CI_SESSIONS)
+
+# The closed-loop sweep of docs/closed_loops.md (table in target/sweep/).
+sweep:
+	$(CARGO) test --release --workspace --no-run
+	SKYHOLD_BIN=$(CURDIR)/target/release/skyhold $(MAKE) -C clients/python sweep

@@ -33,6 +33,8 @@ fn record(feed: &mut SessionFeed) -> StepRecord {
         step_index: feed.sequence(),
         output: output.unwrap(),
         compute_time_ns: 1234,
+        // As a server with a state store (the default) answers.
+        durable_sequence: Some(feed.sequence().saturating_sub(1)),
     }
 }
 

@@ -186,8 +186,10 @@ fn fault_observability_follows_the_gyro() {
 
 #[test]
 fn composite_state_fits_the_session_budget() {
-    // 100,000 sessions in 1 GiB leaves about 10 KB each; the state stays well under it.
+    // 100,000 sessions in 1 GiB leaves about 10 KB each; the state stays well
+    // under it (the least-squares covariance of G_hat and the bandwidths the
+    // gains derive from took it past the first release's 6 KB).
     let size = std::mem::size_of::<Controller>();
     println!("Controller: {size} bytes");
-    assert!(size <= 6 * 1024, "Controller is {size} bytes");
+    assert!(size <= 8 * 1024, "Controller is {size} bytes");
 }

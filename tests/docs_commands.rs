@@ -130,6 +130,9 @@ struct Shell {
     grpc_port: u16,
     metrics_port: u16,
     log: PathBuf,
+    /// Where a documented `skyhold serve` keeps its sessions (its default,
+    /// `skyhold-state/` in the working directory, would be the checkout's).
+    state_dir: PathBuf,
 }
 
 impl Shell {
@@ -155,6 +158,7 @@ impl Shell {
                 command.env_remove(key);
             }
         }
+        command.env("SKYHOLD_STATE_DIR", &self.state_dir);
         command
     }
 
@@ -288,6 +292,7 @@ fn every_sh_block_of_the_readme_and_the_docs_runs_as_written() {
         grpc_port: free_port(),
         metrics_port: free_port(),
         log: std::env::temp_dir().join(format!("skyhold-docs-commands-{}.log", std::process::id())),
+        state_dir: std::env::temp_dir().join(format!("skyhold-docs-state-{}", std::process::id())),
     };
     let mut failures = Vec::new();
     for block in &blocks {
@@ -316,6 +321,7 @@ fn every_sh_block_of_the_readme_and_the_docs_runs_as_written() {
         }
     }
     std::fs::remove_file(&shell.log).ok();
+    std::fs::remove_dir_all(&shell.state_dir).ok();
     assert!(failures.is_empty(), "{}", failures.join("\n\n"));
 }
 

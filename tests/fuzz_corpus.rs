@@ -117,11 +117,41 @@ fn config_seeds() -> BTreeMap<String, Vec<u8>> {
     seeds
 }
 
+/// Checkpoints of a session of each kind after a short flight (the one
+/// non-reproducible value, the compute time, zeroed), and a step-log record.
+fn snapshot_seeds() -> BTreeMap<String, Vec<u8>> {
+    use skyhold_server::service::convert::step_input;
+    use skyhold_server::session::{Session, checkpoint, step_log};
+    let mut seeds = BTreeMap::new();
+    for kind in skyhold_control::ControllerKind::ALL {
+        let config = skyhold_control::preset(kind, "default").unwrap();
+        let controller = skyhold_control::Controller::new(&config).unwrap();
+        let mut session = Session::new(kind.to_string(), "default".into(), controller, None);
+        for k in 1..=5 {
+            session
+                .step(k, 0, step_input(&step_request("s", k)))
+                .unwrap();
+        }
+        let mut snapshot = session.snapshot();
+        if let Some(last) = &mut snapshot.last {
+            last.compute_time_ns = 0;
+        }
+        seeds.insert(format!("checkpoint-{kind}"), checkpoint::encode(&snapshot));
+    }
+    let record = step_input(&step_request("s", 1)).unwrap();
+    seeds.insert("step-record".into(), step_log::to_bytes(&record));
+    seeds
+}
+
 #[test]
 fn the_committed_seed_corpus_is_the_one_these_requests_make() {
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("fuzz/corpus");
     let write = std::env::var_os("SKYHOLD_WRITE_CORPUS").is_some();
-    for (target, seeds) in [("request", request_seeds()), ("config", config_seeds())] {
+    for (target, seeds) in [
+        ("request", request_seeds()),
+        ("config", config_seeds()),
+        ("snapshot", snapshot_seeds()),
+    ] {
         let dir = root.join(target);
         if write {
             std::fs::create_dir_all(&dir).unwrap();

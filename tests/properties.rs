@@ -155,8 +155,8 @@ proptest! {
             for step in &before {
                 sequence += 1;
                 let input = with_dt(*step, dt);
-                session.step(sequence, Ok(input)).unwrap();
-                twin.step(sequence, Ok(input)).unwrap();
+                session.step(sequence, 0, Ok(input)).unwrap();
+                twin.step(sequence, 0, Ok(input)).unwrap();
             }
             let state = format!("{:?}", session.snapshot());
             let input = spoil(with_dt(after[0], dt), &bad);
@@ -166,11 +166,11 @@ proptest! {
                 // A stale sequence needs two steps behind it; else a bad value.
                 _ => sequence + 1,
             };
-            let refused = session.step(attempt, Ok(input));
+            let refused = session.step(attempt, 0, Ok(input));
             if attempt == sequence + 1 && matches!(bad, Bad::StaleSequence) {
                 // Nothing was spoiled: a valid step, taken by both.
                 let taken = refused.unwrap();
-                let twin_taken = twin.step(attempt, Ok(with_dt(after[0], dt))).unwrap();
+                let twin_taken = twin.step(attempt, 0, Ok(with_dt(after[0], dt))).unwrap();
                 prop_assert_eq!(taken.output, twin_taken.output);
                 sequence += 1;
             } else {
@@ -180,8 +180,8 @@ proptest! {
             for step in &after[1..] {
                 sequence += 1;
                 let input = with_dt(*step, dt);
-                let a = session.step(sequence, Ok(input)).unwrap();
-                let b = twin.step(sequence, Ok(input)).unwrap();
+                let a = session.step(sequence, 0, Ok(input)).unwrap();
+                let b = twin.step(sequence, 0, Ok(input)).unwrap();
                 prop_assert_eq!(a.output, b.output);
                 prop_assert_eq!(a.step_index, b.step_index);
             }

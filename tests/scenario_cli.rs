@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 use std::process::Command;
 
-use skyhold_sim::{AEROSONDE_TOML, Airframe};
+use skyhold_sim::{AEROSONDE_TOML, Airframe, AirframeFile};
 
 fn scratch(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("skyhold-{name}-{}", std::process::id()));
@@ -39,13 +39,9 @@ fn writes_trace_summary_and_plots_for_every_controller() {
         assert!(stdout.contains(name), "table lacks {name}:\n{stdout}");
         assert!(out.join(format!("estimates_{name}.svg")).exists());
     }
-    // No surface saturates in this run: the anti-windup states stay 0, and a
-    // figure of zeros is left out, with a word on stdout.
-    assert!(!out.join("auxiliary_composite.svg").exists());
-    assert!(
-        stdout.contains("auxiliary_composite.svg not written"),
-        "{stdout}"
-    );
+    // The auxiliary system carries the output filter's lag as well as the
+    // saturation, so its figure is drawn even when no surface saturates.
+    assert!(out.join("auxiliary_composite.svg").exists());
     for svg in ["attitude.svg", "surfaces.svg"] {
         let text = std::fs::read_to_string(out.join(svg)).unwrap();
         assert!(
@@ -90,14 +86,26 @@ fn writes_trace_summary_and_plots_for_every_controller() {
     assert_eq!(summary["scenario"]["duration"], 6.0);
 }
 
-#[test]
-fn airframe_flag_loads_another_file() {
-    let dir = scratch("airframe");
+/// The Aerosonde with twice its roll inertia, named `name`, written into `dir`.
+fn heavier_file(dir: &std::path::Path, name: &str) -> PathBuf {
     let heavier = AEROSONDE_TOML
-        .replace("name = \"aerosonde\"", "name = \"heavy-test\"")
+        .replace("name = \"aerosonde\"", &format!("name = \"{name}\""))
         .replace("jx = 0.8244", "jx = 1.6");
     let path = dir.join("heavy.toml");
     std::fs::write(&path, &heavier).unwrap();
+    path
+}
+
+/// The `summary.json` a successful run wrote into `out`.
+fn summary_of(o: &std::process::Output, out: &std::path::Path) -> serde_json::Value {
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap()
+}
+
+#[test]
+fn airframe_flag_loads_another_file() {
+    let dir = scratch("airframe");
+    let path = heavier_file(&dir, "heavy-test");
     let loaded = Airframe::from_file(&path).unwrap();
     assert_eq!(loaded.name, "heavy-test");
     assert_eq!(loaded.inertia.jx, 1.6);
@@ -120,12 +128,51 @@ fn airframe_flag_loads_another_file() {
         "--out",
         out.to_str().unwrap(),
     ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let summary = summary_of(&o, &out);
     assert_eq!(summary["airframe"]["name"], "heavy-test");
     assert_eq!(summary["airframe"]["inertia"]["jx"], 1.6);
     assert!(String::from_utf8_lossy(&o.stdout).contains("heavy-test"));
+    // The controllers were told the plant itself: their nominal G is its G.
+    let nominal = &summary["controllers"]["composite"]["config"]["effectiveness"]["nominal"];
+    let g = loaded.nominal_effectiveness().matrix();
+    assert!((nominal["p"]["aileron"].as_f64().unwrap() - g[(0, 0)]).abs() < 1e-9);
+    assert_eq!(summary["model"]["name"], "heavy-test");
+}
+
+#[test]
+fn model_flag_tells_the_controllers_another_airframe() {
+    let dir = scratch("model");
+    let path = heavier_file(&dir, "heavy-model");
+    let out = dir.join("out");
+    let o = simulate(&[
+        "--controller",
+        "all",
+        "--duration",
+        "2",
+        "--no-plots",
+        "--model",
+        path.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let summary = summary_of(&o, &out);
+    // The plant is the embedded Aerosonde, every controller's model the file.
+    assert_eq!(summary["airframe"]["name"], "aerosonde");
+    assert_eq!(summary["model"]["name"], "heavy-model");
+    let told = Airframe::from_file(&path)
+        .unwrap()
+        .nominal_effectiveness()
+        .matrix();
+    let c = &summary["controllers"];
+    let composite = c["composite"]["config"]["effectiveness"]["nominal"]["p"]["aileron"]
+        .as_f64()
+        .unwrap();
+    let backstepping = c["backstepping"]["config"]["effectiveness"]["p"]["aileron"]
+        .as_f64()
+        .unwrap();
+    for v in [composite, backstepping] {
+        assert!((v - told[(0, 0)]).abs() < 1e-9, "{v} vs {}", told[(0, 0)]);
+    }
 }
 
 #[test]

@@ -32,6 +32,7 @@ impl AttitudeController for Fixed {
             },
             fault_observable: false,
             tracking_error: input.attitude - input.reference,
+            reference: input.reference,
         })
     }
 }
@@ -47,8 +48,8 @@ fn fixed(command: Vector3<f64>) -> Fixed {
 fn same_seed_gives_the_same_run_and_another_seed_another() {
     let scenario = Scenario::paper();
     let mut config = preset(ControllerKind::Composite, "default").unwrap();
-    sim::configure_for(&scenario, &mut config);
     let airframe = Airframe::aerosonde();
+    sim::configure_for(&scenario, &airframe, &mut config).unwrap();
     let strip = |r: sim::RunResult| {
         r.trace
             .samples

@@ -28,9 +28,11 @@ fn commands_of(full: &proto::StepResponse) -> proto::StepResponse {
         saturated: full.saturated,
         fault_observable: full.fault_observable,
         compute_time_ns: full.compute_time_ns,
+        durable_sequence: full.durable_sequence,
         unsaturated_command: None,
         estimates: None,
         tracking_error: None,
+        reference: None,
     }
 }
 

@@ -175,6 +175,7 @@ async fn fly(
                         step_index: k,
                         output,
                         compute_time_ns: 0,
+                        durable_sequence: None,
                     };
                     step_response(id.clone(), &record)
                 }

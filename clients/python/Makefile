@@ -8,7 +8,7 @@ VENV ?= $(REPO)/.venv
 PYTHON := $(VENV)/bin/python
 PYTEST_ARGS ?=
 
-.PHONY: test venv deps stubs check-stubs unit compliance server lint
+.PHONY: test venv deps stubs check-stubs unit compliance server lint sweep sweep-test
 
 test: deps check-stubs server
 	cd $(CLIENT) && $(PYTHON) -m pytest tests -ra $(PYTEST_ARGS)
@@ -48,3 +48,16 @@ compliance: deps server
 lint: deps
 	cd $(CLIENT) && $(PYTHON) -m ruff check src
 	cd $(CLIENT) && $(PYTHON) -m mypy src
+
+# Every JSBSim model of the wheel and the MuJoCo Aerosonde in the acceptance
+# scenario (docs/closed_loops.md, "Every JSBSim model"): prints the table and
+# writes it with every result to $(SWEEP_OUT). About 15 min on 2 cores.
+SWEEP_OUT ?= $(REPO)/target/sweep
+sweep: deps server
+	mkdir -p $(SWEEP_OUT)
+	cd $(REPO) && $(PYTHON) $(CLIENT)/examples/jsbsim_sweep.py \
+		--json $(SWEEP_OUT)/sweep.json --markdown $(SWEEP_OUT)/sweep.md 2>$(SWEEP_OUT)/jsbsim.log
+
+# The same as the test of every model (CI flies a subset, see tests/test_jsbsim_sweep.py).
+sweep-test: deps server
+	cd $(CLIENT) && SKYHOLD_FULL_SWEEP=1 $(PYTHON) -m pytest tests/test_jsbsim_sweep.py -ra $(PYTEST_ARGS)

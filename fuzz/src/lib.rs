@@ -95,6 +95,7 @@ pub fn requests(data: &[u8]) {
     let store = Arc::new(SessionStore::new(StoreConfig {
         max_sessions: 16,
         idle_ttl: None,
+        checkpoint_every: 1000,
     }));
     let service = ControlService::new(store.clone(), 64 * 1024);
     runtime().block_on(async {
@@ -224,4 +225,41 @@ fn surface_bounds(config: &skyhold_control::ControllerConfig) -> ([f64; 3], [f64
         [s.aileron.min, s.elevator.min, s.rudder.min],
         [s.aileron.max, s.elevator.max, s.rudder.max],
     )
+}
+
+/// The `snapshot` target: any bytes, read as a stored checkpoint, as its
+/// CBOR payload (past a header, or alone: the checksum keeps most mutations
+/// out of the payload otherwise) and as a step-log record. Each is refused
+/// with a reason or reads back to a session that re-encodes to the same
+/// session and steps (an error is fine, a panic is not).
+pub fn snapshot(data: &[u8]) {
+    use skyhold_server::session::{Session, checkpoint, step_log};
+    let header = checkpoint::encode_header_len();
+    let decoded = [
+        checkpoint::decode(data),
+        checkpoint::decode_payload(data),
+        checkpoint::decode_payload(data.get(header..).unwrap_or_default()),
+    ];
+    for snapshot in decoded.into_iter().flatten() {
+        // Bit for bit (a forged snapshot may hold NaNs, which `==` would refuse).
+        let bytes = checkpoint::encode(&snapshot);
+        let again = checkpoint::decode(&bytes).expect("re-encoded reads back");
+        assert_eq!(
+            checkpoint::encode(&again),
+            bytes,
+            "a session re-encodes to itself"
+        );
+        let Ok(mut session) = Session::restore(snapshot) else {
+            continue;
+        };
+        let next = session.last_sequence().saturating_add(1);
+        let _ = session.step(next, 0, Ok(input(1, 0.01)));
+    }
+    if let Ok(record) = step_log::decode(data) {
+        assert_eq!(
+            step_log::to_bytes(&record),
+            data,
+            "a record re-encodes to its bytes"
+        );
+    }
 }

@@ -57,6 +57,12 @@ pub struct BenchArgs {
     /// from that server; the memory mode needs the in-process server).
     #[arg(long)]
     pub address: Option<SocketAddr>,
+    /// Keep the in-process control server's sessions in this directory (as
+    /// `skyhold serve --state-dir`), to measure what durability costs;
+    /// unset keeps them in memory. With it, `--mode memory` leaves its
+    /// sessions there, for `skyhold serve --state-dir` to restore.
+    #[arg(long)]
+    pub state_dir: Option<PathBuf>,
     /// Worker threads of the in-process servers.
     #[arg(long, default_value_t = 1)]
     pub server_threads: usize,
@@ -110,6 +116,7 @@ impl BenchArgs {
             batch_size: self.batch_size,
             view: parse_view(&self.view).map_err(|e| format!("--view: {e}"))?,
             address: self.address,
+            state_dir: self.state_dir.clone(),
             server_threads: self.server_threads,
             client_threads: self.client_threads,
         })

@@ -47,7 +47,13 @@ impl TestServer {
         Self::serve(options, true).await
     }
 
-    async fn serve(options: ServerOptions, metrics: bool) -> Self {
+    /// Serves `options`; a server left with the default state directory
+    /// keeps its sessions in memory instead (tests run at once must not
+    /// share one): a test of durability names its own directory.
+    async fn serve(mut options: ServerOptions, metrics: bool) -> Self {
+        if options.state_dir == ServerOptions::default().state_dir {
+            options.state_dir = None;
+        }
         let bind = || tokio::net::TcpListener::bind("127.0.0.1:0");
         let grpc = bind().await.expect("bind loopback");
         let metrics = match metrics {
@@ -146,6 +152,7 @@ pub fn create_request(id: &str, kind: proto::ControllerKind) -> proto::CreateSes
         kind: kind as i32,
         preset: String::new(),
         config: None,
+        airframe: None,
     }
 }
 
@@ -188,12 +195,16 @@ pub fn step_request(session_id: &str, k: u64) -> proto::StepRequest {
             yaw: 0.1,
         }),
         reference_rates: None,
+        previous_sequence: 0,
     }
 }
 
-/// A response with the one field that may differ between runs zeroed.
+/// A response with the fields that are not part of the step (and so may
+/// differ between runs) cleared: the compute time, and how far the state
+/// store had committed.
 pub fn comparable(mut response: proto::StepResponse) -> proto::StepResponse {
     response.compute_time_ns = 0;
+    response.durable_sequence = None;
     response
 }
 
@@ -231,6 +242,7 @@ pub async fn session_info(
 /// listening line.
 pub fn spawn_listening(command: &mut std::process::Command) -> (std::process::Child, String) {
     use std::io::BufRead;
+    served::in_memory_unless_told(command);
     let mut child = command
         .env_remove("SKYHOLD_CONFIG")
         .stdout(std::process::Stdio::piped())

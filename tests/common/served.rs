@@ -45,6 +45,17 @@ pub fn listening_in(line: &str) -> Option<Listening> {
     })
 }
 
+/// Keeps a test server's sessions in memory (`--state-dir ''`) unless the
+/// test gave it a state directory: servers of tests running at once must
+/// not share the default one.
+pub fn in_memory_unless_told(command: &mut Command) {
+    let told = command.get_args().any(|a| a == "--state-dir")
+        || command.get_envs().any(|(k, _)| k == "SKYHOLD_STATE_DIR");
+    if !told {
+        command.env("SKYHOLD_STATE_DIR", "");
+    }
+}
+
 /// A `skyhold serve` child process, killed if the test fails before it exits.
 pub struct Served {
     pub child: Child,
@@ -68,6 +79,7 @@ impl Served {
     /// Runs `command` (a `skyhold serve ...`) with stdout piped and waits
     /// for its listening line.
     pub fn spawn(mut command: Command) -> Self {
+        in_memory_unless_told(&mut command);
         let mut child = command
             .env_remove("SKYHOLD_CONFIG")
             .stdout(Stdio::piped())

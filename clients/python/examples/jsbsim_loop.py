@@ -20,6 +20,7 @@ import argparse
 import contextlib
 import math
 import os
+import re
 import sys
 
 import numpy as np
@@ -34,6 +35,22 @@ FT = 0.3048
 KT = 0.514444
 PROBE_NORMS = np.linspace(-1.0, 1.0, 9)
 COMMANDS = ("fcs/aileron-cmd-norm", "fcs/elevator-cmd-norm", "fcs/rudder-cmd-norm")
+# Where a model may report each surface's deflection, and the factor to rad;
+# the first that moves with the command is used. (A differential aileron is
+# read as (left - right) / 2 where the right one moves too.)
+POSITIONS = (
+    (("fcs/left-aileron-pos-rad", 1.0), ("fcs/aileron-pos-rad", 1.0), ("fcs/left-aileron-pos-deg", math.pi / 180),
+     ("fcs/aileron-pos-deg", math.pi / 180), ("fcs/left-aileron-pos-norm", 1.0), ("fcs/aileron-pos-norm", 1.0)),
+    (("fcs/elevator-pos-rad", 1.0), ("fcs/elevator-pos-deg", math.pi / 180), ("fcs/elevator-pos-norm", 1.0)),
+    (("fcs/rudder-pos-rad", 1.0), ("fcs/rudder-pos-deg", math.pi / 180), ("fcs/rudder-pos-norm", 1.0)),
+)
+# Properties a model reads from FlightGear that JSBSim alone does not define
+# are created (at 0), at most this many per model.
+MAX_CREATED_PROPERTIES = 20
+# Without --airspeed, the speeds tried in turn (times the default): a model
+# may trim at one and not another.
+DEFAULT_SPEED_FACTORS = (1.0, 1.25, 1.5, 0.8)
+NEWTON = "newton fallback"
 
 
 @contextlib.contextmanager
@@ -55,7 +72,7 @@ class JSBSimAircraft:
 
     def __init__(self, name: str, *, airspeed_kts: float | None = None, altitude_ft: float = 4000.0,
                  heading_deg: float = 0.0, substeps: int = 2, rate_hz: float = 100.0, scenario: cl.Scenario | None = None,
-                 calibrate: bool = True):
+                 calibrate: bool = True, min_airspeed_kts: float = 0.0, known_trim: str | None = None):
         self.name = name
         self.altitude_ft = altitude_ft
         self.heading_deg = heading_deg
@@ -63,9 +80,21 @@ class JSBSimAircraft:
         self.sim_dt = 1.0 / (rate_hz * substeps)
         self.scenario = scenario
         self.aileron_differential = False
-        self.fdm = self._load()
-        self.airspeed_kts = airspeed_kts or self._default_airspeed_kts(self.fdm)
-        self.trim_method = self._trim(self.fdm)
+        self.positions = [p[0] for p in POSITIONS]
+        self.created: list[str] = []
+        if airspeed_kts:
+            speeds = [airspeed_kts]
+        else:
+            default = max(self._default_airspeed_kts(self._load()), min_airspeed_kts)
+            speeds = [f * default for f in DEFAULT_SPEED_FACTORS]
+        for k, speed in enumerate(speeds):
+            self.airspeed_kts = speed
+            try:
+                self.fdm, self.trim_method = self._trimmed(known_trim)
+                break
+            except SystemExit:
+                if k + 1 == len(speeds):
+                    raise
         self.trim_attitude = self._attitude()
         self.trim_airspeed = self.fdm["velocities/vt-fps"] * FT
         if calibrate:
@@ -96,7 +125,25 @@ class JSBSimAircraft:
             fdm.set_output_filename(i, os.devnull)
             i += 1
         fdm.set_dt(self.sim_dt)
+        self._define_missing(fdm)
         return fdm
+
+    def _define_missing(self, fdm: jsbsim.FGFDMExec) -> None:
+        """Creates (at 0) the FlightGear properties the model reads but JSBSim
+        alone does not define, which would otherwise stop the run."""
+        for name in self.created:
+            fdm.get_property_manager().get_node(name, True)
+        for _ in range(MAX_CREATED_PROPERTIES):
+            try:
+                with quiet_stdout():
+                    fdm.run_ic()
+                return
+            except Exception as exc:  # JSBSim raises a plain error naming the property
+                missing = re.search(r"The property (\S+) does not exist", str(exc))
+                if missing is None:
+                    raise
+                self.created.append(missing.group(1))
+                fdm.get_property_manager().get_node(missing.group(1), True)
 
     @staticmethod
     def _default_airspeed_kts(fdm: jsbsim.FGFDMExec) -> float:
@@ -123,23 +170,36 @@ class JSBSimAircraft:
             fdm[f"ic/{axis}-rad_sec"] = 0.0
         fdm.run_ic()
 
-    def _trim(self, fdm: jsbsim.FGFDMExec) -> str:
-        """JSBSim's full trim with the engines running; where it fails (a glider
-        has no throttle to trim udot), the Newton fallback."""
-        self._initial(fdm)
-        if fdm.get_propulsion().get_num_engines() > 0:
-            fdm["propulsion/set-running"] = -1
-            self._set_throttle(fdm, 0.7)
-            if self._has(fdm, "fcs/mixture-cmd-norm"):
-                fdm["fcs/mixture-cmd-norm"] = 1.0
+    def _trimmed(self, known: str | None = None) -> tuple[jsbsim.FGFDMExec, str]:
+        """A newly loaded instance, trimmed: JSBSim's full trim with the
+        engines running; where it fails (a glider has no throttle to trim
+        udot), the Newton fallback on another new instance (a failed trim
+        leaves the engines and controls wherever it gave up, so every
+        instance trimmed by the fallback starts from the same state).
+        `known`: the method that trimmed this model at this speed before
+        (trim is deterministic, and a failing JSBSim trim can take seconds)."""
+        fdm = self._load()
+        if self._prepare(fdm) and not (known or "").startswith(NEWTON):
             try:
                 with quiet_stdout():  # JSBSim explains a failed trim on stdout; the fallback follows
                     fdm["simulation/do_simple_trim"] = 1
-                return "jsbsim full trim"
+                return fdm, "jsbsim full trim"
             except jsbsim.TrimFailureError:
-                pass
+                fdm = self._load()
+                self._prepare(fdm)
         self._newton_trim(fdm)
-        return "newton fallback (alpha, flight-path angle, pitch trim)"
+        return fdm, f"{NEWTON} (alpha, flight-path angle, pitch trim)"
+
+    def _prepare(self, fdm: jsbsim.FGFDMExec) -> bool:
+        """The initial condition with the engines running; whether it has engines."""
+        self._initial(fdm)
+        if fdm.get_propulsion().get_num_engines() == 0:
+            return False
+        fdm["propulsion/set-running"] = -1
+        self._set_throttle(fdm, 0.7)
+        if self._has(fdm, "fcs/mixture-cmd-norm"):
+            fdm["fcs/mixture-cmd-norm"] = 1.0
+        return True
 
     @staticmethod
     def _set_throttle(fdm: jsbsim.FGFDMExec, value: float) -> None:
@@ -174,17 +234,36 @@ class JSBSimAircraft:
                              f"{self.airspeed_kts:.1f} kt (residual udot, wdot, 10 qdot = {r}); try --airspeed")
 
     def _fresh(self) -> jsbsim.FGFDMExec:
-        """Another instance in the same trimmed state (trim is deterministic)."""
-        fdm = self._load()
-        self._trim(fdm)
-        return fdm
+        """Another instance in the same trimmed state."""
+        return self._trimmed(self.trim_method)[0]
+
+    def _read(self, fdm: jsbsim.FGFDMExec, position: tuple[str, float]) -> float:
+        name, scale = position
+        return fdm[name] * scale if self._has(fdm, name) else 0.0
 
     def _deflections(self, fdm: jsbsim.FGFDMExec) -> np.ndarray:
         """Aileron (the differential (left - right) / 2 where both sides
-        move), elevator, rudder, model rad."""
-        left = fdm["fcs/left-aileron-pos-rad"]
-        aileron = 0.5 * (left - fdm["fcs/right-aileron-pos-rad"]) if self.aileron_differential else left
-        return np.array([aileron, fdm["fcs/elevator-pos-rad"], fdm["fcs/rudder-pos-rad"]])
+        move), elevator, rudder, model rad (or the model's normalised
+        position where it reports no angle)."""
+        aileron = self._read(fdm, self.positions[0])
+        if self.aileron_differential:
+            right = (self.positions[0][0].replace("left-", "right-"), self.positions[0][1])
+            aileron = 0.5 * (aileron - self._read(fdm, right))
+        return np.array([aileron, self._read(fdm, self.positions[1]), self._read(fdm, self.positions[2])])
+
+    def _find_positions(self) -> None:
+        """Per surface, the first position property that moves with its command."""
+        for j, (cmd, candidates) in enumerate(zip(COMMANDS, POSITIONS)):
+            moved = []
+            for n in (-1.0, 1.0):
+                fdm = self._fresh()
+                fdm[cmd] = n
+                self._settle(fdm)
+                moved.append([self._read(fdm, c) for c in candidates])
+            for k, c in enumerate(candidates):
+                if abs(moved[1][k] - moved[0][k]) > 1e-6:
+                    self.positions[j] = c
+                    break
 
     def _settle(self, fdm: jsbsim.FGFDMExec, seconds: float = 0.2) -> None:
         for _ in range(max(1, int(round(seconds / self.sim_dt)))):
@@ -193,13 +272,15 @@ class JSBSimAircraft:
     def _probe(self) -> cl.SurfaceMap:
         """Commands each surface over [-1, 1] from trim and reads its
         deflection, relative to the trimmed deflection."""
+        self._find_positions()
         fdm = self._fresh()
+        right_name = (self.positions[0][0].replace("left-", "right-"), self.positions[0][1])
         right = []
         for n in (-1.0, 1.0):
             fdm[COMMANDS[0]] = n
             self._settle(fdm)
-            right.append(fdm["fcs/right-aileron-pos-rad"])
-        self.aileron_differential = abs(right[1] - right[0]) > 1e-6
+            right.append(self._read(fdm, right_name))
+        self.aileron_differential = "left-" in self.positions[0][0] and abs(right[1] - right[0]) > 1e-6
         axes = []
         for j, (cmd, name) in enumerate(zip(COMMANDS, cl.SURFACES)):
             # a sweep up and a sweep down, averaged: actuator hysteresis cancels
@@ -301,15 +382,23 @@ class Template:
     def __init__(self, args: argparse.Namespace, scenario: cl.Scenario):
         self.args, self.scenario = args, scenario
         self.reference = JSBSimAircraft(args.aircraft, airspeed_kts=args.airspeed, altitude_ft=args.altitude,
-                                        heading_deg=args.heading, rate_hz=args.rate, substeps=args.substeps)
+                                        heading_deg=args.heading, rate_hz=args.rate, substeps=args.substeps,
+                                        min_airspeed_kts=args.min_airspeed)
+        # The sensor noise the composite is told (None: the server's default).
+        self.noise: tuple[float, float] | None = None
+        if scenario.turbulence > 0:
+            self.noise = cl.measure_noise(self, scenario.dt)
 
     def __call__(self) -> JSBSimAircraft:
         a = self.args
         plant = JSBSimAircraft(a.aircraft, airspeed_kts=self.reference.airspeed_kts, altitude_ft=a.altitude,
-                               heading_deg=a.heading, rate_hz=a.rate, substeps=a.substeps, scenario=self.scenario, calibrate=False)
+                               heading_deg=a.heading, rate_hz=a.rate, substeps=a.substeps, scenario=self.scenario, calibrate=False,
+                               known_trim=self.reference.trim_method)
         plant.surfaces = self.reference.surfaces
         plant.effectiveness = self.reference.effectiveness
         plant.aileron_differential = self.reference.aileron_differential
+        plant.positions = self.reference.positions
+        plant.noise = self.noise
         return plant
 
 
@@ -317,7 +406,10 @@ def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--aircraft", default="c172x", help="a JSBSim aircraft shipped with the wheel (default c172x)")
     p.add_argument("--airspeed", type=float, default=None, metavar="KT",
-                   help="trim calibrated airspeed, kt (default: level flight at C_L = 0.4)")
+                   help="trim calibrated airspeed, kt (default: level flight at C_L = 0.4, then 1.25, 1.5 and "
+                        "0.8 times that until one trims)")
+    p.add_argument("--min-airspeed", type=float, default=0.0, metavar="KT",
+                   help="the default airspeed is at least this, kt (default 0)")
     p.add_argument("--altitude", type=float, default=4000.0, metavar="FT", help="trim altitude, ft (default 4000)")
     p.add_argument("--heading", type=float, default=0.0, metavar="DEG", help="initial true heading, deg (default 0)")
     p.add_argument("--substeps", type=int, default=2, help="JSBSim steps per controller step (default 2)")

@@ -161,6 +161,9 @@ class MuJoCoUAV:
                  rate_hz: float = 100.0, scenario: cl.Scenario | None = None, calibrate: bool = True):
         with open(airframe_path, "rb") as f:
             self.airframe = tomllib.load(f)
+        # The same file is the controllers' model of the vehicle (the probed
+        # surfaces and identified G then override what it says).
+        self.airframe_model = self.airframe
         self.airframe_path = airframe_path
         self.aero = Aero(self.airframe)
         self.sim_dt = 1.0 / sim_hz
@@ -326,12 +329,17 @@ class Template:
     def __init__(self, args: argparse.Namespace, scenario: cl.Scenario):
         self.args, self.scenario = args, scenario
         self.reference = MuJoCoUAV(Path(args.airframe), airspeed=args.airspeed, sim_hz=args.sim_rate, rate_hz=args.rate)
+        # The sensor noise the composite is told (None: the server's default).
+        self.noise: tuple[float, float] | None = None
+        if scenario.turbulence > 0:
+            self.noise = cl.measure_noise(self, scenario.dt)
 
     def __call__(self) -> MuJoCoUAV:
         a = self.args
         plant = MuJoCoUAV(Path(a.airframe), airspeed=a.airspeed, sim_hz=a.sim_rate, rate_hz=a.rate,
                           scenario=self.scenario, calibrate=False)
         plant.surfaces, plant.effectiveness = self.reference.surfaces, self.reference.effectiveness
+        plant.noise = self.noise
         return plant
 
 

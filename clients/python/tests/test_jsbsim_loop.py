@@ -32,12 +32,17 @@ SCENARIO = ["--duration", "30", "--turbulence", "4", "--seed", "1", "--roll-step
 AIRCRAFT = {"c172x": [], "minisgs": ["--airspeed", "30"]}
 
 # Composite controller, seed 1: measured RMS tracking error (roll, pitch, yaw)
-# c172x 0.09, 0.08, 0.07 deg; minisgs 0.19, 0.06, 0.21 deg. The bounds leave
-# ~3x (0.5 deg floor) for platform differences. See docs/closed_loops.md.
+# c172x 0.38, 0.39, 0.60 deg; minisgs 2.90, 1.30, 4.73 deg. The bounds leave
+# ~3x for platform differences. See docs/closed_loops.md. (Before issue 9 the
+# composite measured 0.09, 0.08, 0.07 and 0.19, 0.06, 0.21 deg with its
+# surfaces reversing 11-19 and 19-30 times a second: chattering.)
 COMPOSITE_RMS_BOUND_DEG = {
-    "c172x": (0.5, 0.5, 0.5),
-    "minisgs": (1.0, 0.5, 1.0),
+    "c172x": (1.2, 1.2, 1.8),
+    "minisgs": (9.0, 4.0, 14.0),
 }
+# The glider at 30 kt in 3-4 m/s turbulence: its aileron reverses 6.0 times a
+# second (measured), above the chatter line of 5 (docs/closed_loops.md).
+CHATTER_KNOWN = {"minisgs": "aileron 6.0 reversals/s (30 kt glider in moderate turbulence)"}
 # Bounded attitude: the 20 deg bank plus turbulence stays well inside this.
 ATTITUDE_BOUND_DEG = {"roll": 45.0, "pitch": 35.0}
 
@@ -113,3 +118,11 @@ def test_composite_is_no_worse_than_the_cascade(flights):
         return  # a shorter run's RMS is not comparable; flying beats losing it
     assert total(composite) <= total(cascade), (
         f"{name}: composite RMS {composite['rms_tracking_error_deg']} vs cascade {cascade['rms_tracking_error_deg']}")
+
+
+def test_composite_does_not_chatter(flights, request):
+    name, runs = flights
+    if name in CHATTER_KNOWN:
+        request.applymarker(pytest.mark.xfail(reason=CHATTER_KNOWN[name], strict=True))
+    m = runs["composite"][1]
+    assert not m["chattering"], f"{name}: composite reverses {m['command_reversals_per_s']} per s"

@@ -27,9 +27,10 @@ import mujoco_loop  # noqa: E402
 SCENARIO = ["--duration", "30", "--turbulence", "4", "--seed", "1", "--roll-step", "20", "--pitch-step", "5",
             "--fault", "--clip"]
 # Composite controller, seed 1: measured RMS tracking error (roll, pitch, yaw)
-# 0.21, 0.08, 0.11 deg; the bounds leave ~3x (0.5 deg floor) for platform
-# differences. See docs/closed_loops.md.
-COMPOSITE_RMS_BOUND_DEG = (1.0, 0.5, 0.5)
+# 0.74, 1.38, 1.08 deg with the gains derived for the probed G (0.21, 0.08,
+# 0.11 before, with its surfaces chattering); the bounds leave 2.5-3x for
+# platform differences. See docs/closed_loops.md.
+COMPOSITE_RMS_BOUND_DEG = (2.0, 3.5, 3.0)
 ATTITUDE_BOUND_DEG = {"roll": 45.0, "pitch": 35.0}
 
 
@@ -94,3 +95,8 @@ def test_composite_is_no_worse_than_the_cascade(runs):
         return  # a shorter run's RMS is not comparable; flying beats losing it
     assert total(composite) <= total(cascade), (
         f"composite RMS {composite['rms_tracking_error_deg']} vs cascade {cascade['rms_tracking_error_deg']}")
+
+
+def test_composite_does_not_chatter(runs):
+    m = runs["composite"][1]
+    assert not m["chattering"], f"composite reverses {m['command_reversals_per_s']} per s"

@@ -118,7 +118,15 @@ def test_a_client_trusting_another_ca_or_meeting_an_expired_certificate_is_refus
     # own), and every client refuses it.
     expired_dir = tmp_path / "expired"
     expired_dir.mkdir()
-    command = [str(find_binary()), "serve", "--addr", "127.0.0.1:0", *server_files(expired_dir, ca, expired=True)]
+    command = [
+        str(find_binary()),
+        "serve",
+        "--addr",
+        "127.0.0.1:0",
+        "--state-dir",
+        "",
+        *server_files(expired_dir, ca, expired=True),
+    ]
     process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     try:
         assert process.stdout is not None

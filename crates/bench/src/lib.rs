@@ -57,6 +57,10 @@ pub struct BenchConfig {
     pub view: ResponseView,
     /// An external control server; `None` starts one in-process.
     pub address: Option<SocketAddr>,
+    /// The in-process control server's `--state-dir`; `None` keeps its
+    /// sessions in memory. With one, the memory mode leaves its sessions
+    /// there (so that a restart's restore of them can be timed).
+    pub state_dir: Option<std::path::PathBuf>,
     pub server_threads: usize,
     pub client_threads: usize,
 }
@@ -111,7 +115,7 @@ pub fn run(config: &BenchConfig) -> Result<Vec<Record>, BenchError> {
                 .map(|m| config.sessions_for(*m))
                 .max()
                 .unwrap_or(1);
-            servers.start_control(needed + 1)?
+            servers.start_control(needed + 1, config.state_dir.clone())?
         }
     };
     let client = tokio::runtime::Builder::new_multi_thread()
@@ -145,6 +149,7 @@ pub fn run(config: &BenchConfig) -> Result<Vec<Record>, BenchError> {
                         config.controller,
                         &config.preset,
                         config.batch_size,
+                        config.state_dir.is_some(),
                     )
                     .await?;
                     memory_record(config, memory)

@@ -26,13 +26,15 @@ pub fn rss_bytes() -> std::io::Result<u64> {
         .ok_or_else(|| std::io::Error::other("no VmRSS line in /proc/self/status"))
 }
 
-/// Creates `count` sessions, steps each once, reads the RSS, then deletes them.
+/// Creates `count` sessions, steps each once, reads the RSS, then deletes
+/// them unless `keep` (with a state directory: to time a restart's restore).
 pub async fn measure(
     channel: &Channel,
     count: usize,
     kind: ControllerKind,
     preset: &str,
     batch_size: usize,
+    keep: bool,
 ) -> Result<Memory, BenchError> {
     let ids: Vec<String> = (0..count).map(|i| format!("bench-memory-{i}")).collect();
     let rss_before_bytes = rss_bytes()?;
@@ -41,7 +43,9 @@ pub async fn measure(
     sessions::step_once(channel, &ids, CLOSED_LOOP_DT, batch_size).await?;
     let create_s = started.elapsed().as_secs_f64();
     let rss_after_bytes = rss_bytes()?;
-    sessions::delete(channel, &ids).await;
+    if !keep {
+        sessions::delete(channel, &ids).await;
+    }
     Ok(Memory {
         sessions: count,
         rss_before_bytes,

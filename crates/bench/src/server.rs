@@ -51,14 +51,20 @@ impl InProcess {
     }
 
     /// Starts the real control server (`skyhold::service::serve`, the same
-    /// code as `skyhold serve`) with room for `max_sessions` sessions.
-    pub fn start_control(&mut self, max_sessions: usize) -> Result<SocketAddr, BenchError> {
+    /// code as `skyhold serve`) with room for `max_sessions` sessions, its
+    /// sessions in `state_dir` (`None`: in memory).
+    pub fn start_control(
+        &mut self,
+        max_sessions: usize,
+        state_dir: Option<std::path::PathBuf>,
+    ) -> Result<SocketAddr, BenchError> {
         let (listener, addr) = Self::bind()?;
         let options = ServerOptions {
             max_sessions: max_sessions.max(ServerOptions::default().max_sessions),
             // A bench session may sit idle between runs; never evict it.
             session_ttl: None,
             max_message_size: MAX_MESSAGE_BYTES,
+            state_dir,
             ..ServerOptions::default()
         };
         let (tx, rx) = oneshot::channel::<()>();

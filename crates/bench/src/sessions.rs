@@ -40,6 +40,7 @@ pub async fn create(
                 kind: kind as i32,
                 preset: preset.to_string(),
                 config: None,
+                airframe: None,
             };
             async move { client.create_session(request).await }
         })

@@ -111,6 +111,7 @@ impl SessionFeed {
             airspeed: Some(row.airspeed),
             reference: Some(row.reference),
             reference_rates: None,
+            previous_sequence: self.sequence - 1,
         }
     }
 }

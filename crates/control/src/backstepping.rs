@@ -2,6 +2,7 @@
 //! No observers, no fault or disturbance estimate, no auxiliary system.
 //!
 //!     x1 = y,  x2 = w (or R(y)^-1 times the differentiated y without a gyro)
+//!     x1_d  = the reference of the session's yaw mode (yaw_reference.rs)
 //!     e1 = wrap(x1 - x1_d)
 //!     alpha = R(x1)^-1 ( -Ke1 e1 + x1_d' )
 //!     e2 = x2 - alpha
@@ -19,12 +20,14 @@ use crate::controller::Law;
 use crate::model::airspeed_scale;
 use crate::saturation::saturate;
 use crate::step::{Estimates, StepInput, StepOutput};
+use crate::yaw_reference::YawReference;
 
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct BacksteppingState {
     attitude: Differentiator,
     reference: Differentiator,
     alpha: Differentiator,
+    yaw: YawReference,
 }
 
 impl Law for BacksteppingState {
@@ -41,14 +44,15 @@ impl Law for BacksteppingState {
         let euler_rates = self.attitude.update(&x1, bw, dt, true);
         let r_inv = euler_kinematics_inverse(x1[0], x1[1]);
         let x2 = input.gyro.unwrap_or_else(|| r_inv * euler_rates);
-        let ref_rate = match input.reference_rates {
+        let (reference, reference_rates) = self.yaw.apply(cfg.yaw_mode, input, cfg.trim_airspeed);
+        let ref_rate = match reference_rates {
             Some(rates) => {
-                self.reference.set(&input.reference, &rates);
+                self.reference.set(&reference, &rates);
                 rates
             }
-            None => self.reference.update(&input.reference, bw, dt, true),
+            None => self.reference.update(&reference, bw, dt, true),
         };
-        let tracking_error = wrap_vector(x1 - input.reference);
+        let tracking_error = wrap_vector(x1 - reference);
         let alpha = r_inv * (-cfg.ke1.vector().component_mul(&tracking_error) + ref_rate);
         let alpha_dot = self.alpha.update(&alpha, bw, dt, false);
         let e2 = x2 - alpha;
@@ -67,6 +71,7 @@ impl Law for BacksteppingState {
             estimates: Estimates::measured(x1, x2, g),
             fault_observable: false,
             tracking_error,
+            reference,
         }
     }
 }

@@ -5,7 +5,8 @@
 //!
 //!     phi_dot_sp   = wrap(phi_d - phi) / FW_R_TC
 //!     theta_dot_sp = (theta_d - theta) / FW_P_TC
-//!     psi_dot_sp   = tan(phi) cos(theta) g / V  (+ wrap(psi_d - psi) / T_yaw if T_yaw > 0)
+//!     psi_dot_sp   = tan(phi) cos(theta) g / V  (+ wrap(psi_d - psi) / T_yaw if T_yaw > 0,
+//!                    psi_d of the session's yaw mode, yaw_reference.rs)
 //!     p_sp = phi_dot - sin(theta) psi_dot
 //!     q_sp = cos(phi) theta_dot + cos(theta) sin(phi) psi_dot
 //!     r_sp = -sin(phi) theta_dot + cos(phi) cos(theta) psi_dot     each clamped to max_rates
@@ -24,15 +25,12 @@ use crate::command_filter::Differentiator;
 use crate::config::{CascadeConfig, RateLoopAxis};
 use crate::controller::Law;
 use crate::step::{Estimates, StepInput, StepOutput};
-
-/// Standard gravity, m/s^2.
-const GRAVITY: f64 = 9.80665;
-/// PX4 limits the roll used for turn coordination to +/-80 deg.
-const MAX_COORDINATION_ROLL: f64 = 80.0 * std::f64::consts::PI / 180.0;
+use crate::yaw_reference::{YawReference, coordinated_turn_rate};
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct CascadeState {
     attitude: Differentiator,
+    yaw: YawReference,
     integrator: Vector3<f64>,
     /// The previous normalised output (before clipping), for anti-windup.
     last_output: Vector3<f64>,
@@ -42,6 +40,7 @@ impl Default for CascadeState {
     fn default() -> Self {
         Self {
             attitude: Differentiator::default(),
+            yaw: YawReference::default(),
             integrator: Vector3::zeros(),
             last_output: Vector3::zeros(),
         }
@@ -67,15 +66,11 @@ impl Law for CascadeState {
             .unwrap_or_else(|| euler_kinematics_inverse(phi, theta) * euler_rates);
         let v = input.airspeed.unwrap_or(cfg.trim_airspeed);
 
-        let reference = input.reference;
+        let (reference, _) = self.yaw.apply(cfg.yaw_mode, input, cfg.trim_airspeed);
         let phi_dot = wrap_angle(reference[0] - phi) / cfg.roll_time_constant;
         let theta_dot = wrap_angle(reference[1] - theta) / cfg.pitch_time_constant;
-        let mut psi_dot = phi
-            .clamp(-MAX_COORDINATION_ROLL, MAX_COORDINATION_ROLL)
-            .tan()
-            * theta.cos()
-            * GRAVITY
-            / v;
+        // PX4's turn coordination, from the measured bank.
+        let mut psi_dot = coordinated_turn_rate(phi, v) * theta.cos();
         if cfg.yaw_time_constant > 0.0 {
             psi_dot += wrap_angle(reference[2] - y[2]) / cfg.yaw_time_constant;
         }
@@ -132,6 +127,7 @@ impl Law for CascadeState {
             estimates: Estimates::measured(y, omega, nalgebra::Matrix3::zeros()),
             fault_observable: false,
             tracking_error: Vector3::from_fn(|i, _| wrap_angle(y[i] - reference[i])),
+            reference,
         }
     }
 }

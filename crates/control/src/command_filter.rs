@@ -116,6 +116,52 @@ impl Differentiator {
     }
 }
 
+/// The output filter of each surface's command: critically damped,
+/// `f'' = w^2 (u - f) - 2 w f'`, with u held over the step (exact), per
+/// axis bandwidth w; a bandwidth of 0 passes the command through.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct OutputFilter {
+    pub value: Vector3<f64>,
+    pub rate: Vector3<f64>,
+    pub primed: bool,
+}
+
+impl Default for OutputFilter {
+    fn default() -> Self {
+        Self {
+            value: Vector3::zeros(),
+            rate: Vector3::zeros(),
+            primed: false,
+        }
+    }
+}
+
+impl OutputFilter {
+    /// Filters `u` over `dt`; starts at the first command, at rest.
+    pub fn update(&mut self, u: &Vector3<f64>, bandwidth: &Vector3<f64>, dt: f64) -> Vector3<f64> {
+        if !self.primed {
+            self.value = *u;
+            self.rate = Vector3::zeros();
+            self.primed = true;
+            return *u;
+        }
+        for i in 0..3 {
+            if bandwidth[i] > 0.0 {
+                (self.value[i], self.rate[i]) = crate::tuning::output_filter_step(
+                    self.value[i],
+                    self.rate[i],
+                    u[i],
+                    bandwidth[i],
+                    dt,
+                );
+            } else {
+                (self.value[i], self.rate[i]) = (u[i], 0.0);
+            }
+        }
+        self.value
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

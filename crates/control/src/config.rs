@@ -168,22 +168,6 @@ fn default_c2_no_gyro() -> Axes {
     crate::presets::composite_default().observer.c2_no_gyro
 }
 
-impl StateObserverConfig {
-    /// The gains in effect on a step with (`gyro`) or without gyro rates:
-    /// without, c1 and c2 are their no-gyro values.
-    pub fn effective(&self, gyro: bool) -> Self {
-        if gyro {
-            *self
-        } else {
-            Self {
-                c1: self.c1_no_gyro,
-                c2: self.c2_no_gyro,
-                ..*self
-            }
-        }
-    }
-}
-
 /// Per-axis RBF networks on `Z = (x1_hat_i, x2_hat_i)`,
 /// `phi_j = exp(-|Z - c_j|^2 / b^2)` on a regular grid.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -238,6 +222,15 @@ pub struct DisturbanceObserverConfig {
     pub kinematic_enabled: bool,
     pub k1: Axes,
     pub k2: Axes,
+    /// K2 on steps without gyro rates, where the observer is the only rate
+    /// source (its loop is stable only for K2 well below the observer's C1).
+    #[serde(default = "default_k2_no_gyro")]
+    pub k2_no_gyro: Axes,
+}
+
+fn default_k2_no_gyro() -> Axes {
+    // What configurations stored before this field flew: K2 capped at C1 / 2.
+    Axes::splat(10.5)
 }
 
 /// Auxiliary anti-windup system.
@@ -256,25 +249,168 @@ pub struct AuxiliaryConfig {
 pub struct TrackingConfig {
     pub ke1: Axes,
     pub ke2: Axes,
+    /// Gain kappa on the cross term `g1^T e1` of the command (the paper's: 1).
+    #[serde(default = "unit_axes")]
+    pub cross_coupling: Axes,
     /// Time constant theta_a of the first-order virtual-control filter, s.
     pub filter_time_constant: f64,
     /// Bandwidth of the filter that differentiates the reference when its
     /// rates are not given, rad/s.
     pub reference_filter_bandwidth: f64,
+    /// Whether the command cancels the observer's injections (`C1 ytil`,
+    /// `C2 ytil`, `L (w - x2_hat)`), the paper's certainty-equivalence form.
+    /// They carry the sensor noise to the surfaces at the observer's gains
+    /// and make the observer's error poles scale with the G error, so the
+    /// `default` preset leaves them out (docs/controller.md).
+    #[serde(default = "yes")]
+    pub cancel_injections: bool,
+    /// Bandwidth of the critically damped output filter on each surface's
+    /// command, rad/s (0: none); the auxiliary system carries the
+    /// difference between the law's command and the filtered, saturated one.
+    #[serde(default)]
+    pub output_bandwidth: Axes,
+    /// The same on steps without gyro rates.
+    #[serde(default)]
+    pub output_bandwidth_no_gyro: Axes,
+    /// On steps without gyro rates, Ke1, Ke2, tau1 and tau2 of each axis are
+    /// multiplied by this (in (0, 1]): the loops slow down to what the
+    /// attitude-only observer can carry.
+    #[serde(default = "unit_axes")]
+    pub no_gyro_speed: Axes,
 }
 
-/// Control-effectiveness estimate with projection.
+fn unit_axes() -> Axes {
+    Axes::splat(1.0)
+}
+
+fn yes() -> bool {
+    true
+}
+
+/// What the yaw channel tracks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum YawMode {
+    /// The given yaw reference, as any other angle.
+    #[default]
+    Track,
+    /// The given yaw reference plus the turn of the commanded bank,
+    /// `psi_d' = g tan(phi_d) / V` integrated since the session started: a
+    /// coordinated turn, whose nose follows its path (zero sideslip), so a
+    /// vehicle with little yaw authority is not asked to hold a sideslip.
+    Coordinated,
+}
+
+impl YawMode {
+    pub const ALL: [YawMode; 2] = [YawMode::Track, YawMode::Coordinated];
+
+    /// The mode's name, as the CLI and the serialised configuration spell it.
+    pub fn name(self) -> &'static str {
+        match self {
+            YawMode::Track => "track",
+            YawMode::Coordinated => "coordinated",
+        }
+    }
+}
+
+impl std::fmt::Display for YawMode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for YawMode {
+    type Err = String;
+
+    fn from_str(s: &str) -> std::result::Result<Self, Self::Err> {
+        Self::ALL
+            .into_iter()
+            .find(|m| m.name() == s)
+            .ok_or_else(|| {
+                let known: Vec<&str> = Self::ALL.iter().map(|m| m.name()).collect();
+                format!("unknown yaw mode {s:?} (known: {})", known.join(", "))
+            })
+    }
+}
+
+impl Default for Axes {
+    fn default() -> Self {
+        Self::splat(0.0)
+    }
+}
+
+/// Control-effectiveness estimate: its nominal, the set it is kept in and
+/// the excitation-gated least-squares law that learns it (see
+/// `composite/effectiveness.rs`).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct EffectivenessConfig {
     /// Nominal G at `trim_airspeed`; scaled by (V / V_trim)^2 when airspeed is given.
     pub nominal: EffectivenessMatrix,
     pub trim_airspeed: f64,
     pub adaptation_enabled: bool,
+    /// Initial covariance of the least-squares estimate, relative: the
+    /// nominal weighs as much as `1 / gamma` s of regressors at the
+    /// excitation level (10: a tenth of a second).
     pub gamma: f64,
-    /// Projection: each entry stays within [min_scale, max_scale] times its
-    /// nominal value (and the diagonal keeps its sign).
+    /// Projection: each diagonal entry keeps its nominal's sign and stays
+    /// within [min_scale, max_scale] times its nominal magnitude.
     pub min_scale: f64,
     pub max_scale: f64,
+    /// Projection: every row of `D^-1 (G_hat - N)` has a length of at most
+    /// `radius`, `D = diag(|N_ii|)`: a ball per axis around the nominal in
+    /// units of that axis's own authority (admits off-diagonal terms the
+    /// nominal lacks).
+    #[serde(default = "default_radius")]
+    pub radius: f64,
+    /// Projection: the smallest singular value of `D^-1 G_hat` stays at or
+    /// above this, so G_hat^-1 always exists.
+    #[serde(default = "default_min_singular")]
+    pub min_singular: f64,
+    /// Forgetting time of the least squares, s: data older than this
+    /// weighs e^-1 (applied only on excited steps).
+    #[serde(default = "default_forgetting")]
+    pub forgetting_time: f64,
+    /// Bandwidth of the filters the regression runs on, rad/s.
+    #[serde(default = "default_regression_bandwidth")]
+    pub regression_bandwidth: f64,
+    /// Excitation threshold, rad/s^2: a step updates the estimate only while
+    /// the reference's angular acceleration exceeds it (a commanded
+    /// manoeuvre, which moves the surfaces independently of the disturbance).
+    #[serde(default = "default_excitation")]
+    pub excitation: f64,
+    /// Dead zone on the prediction error, rad/s^3: errors below it are noise.
+    #[serde(default = "default_dead_zone")]
+    pub dead_zone: f64,
+}
+
+fn default_radius() -> f64 {
+    crate::presets::composite_default().effectiveness.radius
+}
+
+fn default_min_singular() -> f64 {
+    crate::presets::composite_default()
+        .effectiveness
+        .min_singular
+}
+
+fn default_forgetting() -> f64 {
+    crate::presets::composite_default()
+        .effectiveness
+        .forgetting_time
+}
+
+fn default_regression_bandwidth() -> f64 {
+    crate::presets::composite_default()
+        .effectiveness
+        .regression_bandwidth
+}
+
+fn default_excitation() -> f64 {
+    crate::presets::composite_default().effectiveness.excitation
+}
+
+fn default_dead_zone() -> f64 {
+    crate::presets::composite_default().effectiveness.dead_zone
 }
 
 /// The paper's composite controller.
@@ -284,6 +420,16 @@ pub struct CompositeConfig {
     pub sensor_range: SensorRange,
     /// Largest accepted time step, s.
     pub max_dt: f64,
+    /// Nominal control period, s: the step the gains are derived and
+    /// checked for (a step may still be anything up to `max_dt`).
+    #[serde(default = "default_control_period")]
+    pub control_period: f64,
+    #[serde(default)]
+    pub yaw_mode: YawMode,
+    /// The loop bandwidths the gains below derive from (`enabled`), or
+    /// off: the gains are used as given (the `paper` preset).
+    #[serde(default = "crate::tuning::CompositeBandwidths::off")]
+    pub bandwidths: crate::tuning::CompositeBandwidths,
     pub kinematics: KinematicsConfig,
     pub observer: StateObserverConfig,
     pub rbf: RbfConfig,
@@ -294,11 +440,51 @@ pub struct CompositeConfig {
     pub effectiveness: EffectivenessConfig,
 }
 
+fn default_control_period() -> f64 {
+    0.01
+}
+
+impl CompositeConfig {
+    /// The gains in effect on a step with (`gyro`) or without gyro rates.
+    /// Without, the observer is the only rate source: its own injection
+    /// gains, disturbance-observer gain and output filter, and the attitude,
+    /// rate and auxiliary loops slowed by `tracking.no_gyro_speed`.
+    pub fn effective(&self, gyro: bool) -> Self {
+        if gyro {
+            return *self;
+        }
+        let slow = |a: Axes| {
+            Axes::from(
+                a.vector()
+                    .component_mul(&self.tracking.no_gyro_speed.vector()),
+            )
+        };
+        let mut c = *self;
+        c.observer.c1 = self.observer.c1_no_gyro;
+        c.observer.c2 = self.observer.c2_no_gyro;
+        c.disturbance.k2 = self.disturbance.k2_no_gyro;
+        c.tracking.ke1 = slow(self.tracking.ke1);
+        c.tracking.ke2 = slow(self.tracking.ke2);
+        let kappa = self.tracking.no_gyro_speed.vector().map(|s| s * s);
+        c.tracking.cross_coupling =
+            Axes::from(self.tracking.cross_coupling.vector().component_mul(&kappa));
+        c.tracking.output_bandwidth = self.tracking.output_bandwidth_no_gyro;
+        c.auxiliary.tau1 = slow(self.auxiliary.tau1);
+        c.auxiliary.tau2 = slow(self.auxiliary.tau2);
+        c
+    }
+}
+
 /// Standard backstepping on the raw measurements (the paper's comparison).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct BacksteppingConfig {
     pub surfaces: SurfaceLimits,
     pub max_dt: f64,
+    /// Nominal control period, s.
+    #[serde(default = "default_control_period")]
+    pub control_period: f64,
+    #[serde(default)]
+    pub yaw_mode: YawMode,
     pub ke1: Axes,
     pub ke2: Axes,
     /// Nominal G (not adapted).
@@ -323,6 +509,13 @@ pub struct RateLoopAxis {
 pub struct CascadeConfig {
     pub surfaces: SurfaceLimits,
     pub max_dt: f64,
+    /// Nominal control period, s.
+    #[serde(default = "default_control_period")]
+    pub control_period: f64,
+    /// What the heading hold (`yaw_time_constant > 0`) tracks; the turn
+    /// coordination itself always follows the measured bank.
+    #[serde(default)]
+    pub yaw_mode: YawMode,
     /// FW_R_TC, FW_P_TC, s.
     pub roll_time_constant: f64,
     pub pitch_time_constant: f64,

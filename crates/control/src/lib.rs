@@ -15,6 +15,7 @@
 //! `examples/fly.rs` flies a few steps; `docs/architecture.md` maps each of
 //! the paper's equations to the file that implements it.
 
+mod airframe_model;
 mod angles;
 mod backstepping;
 mod cascade;
@@ -28,9 +29,16 @@ mod model;
 mod presets;
 mod saturation;
 mod step;
+mod tuning;
 mod validate;
+mod vehicle;
+mod yaw_reference;
 
+pub use airframe_model::{
+    AirframeModel, Atmosphere, Geometry, Inertia, MomentCoefficients, NaturalDynamics, Trim,
+};
 pub use angles::{euler_kinematics, euler_kinematics_inverse, wrap_angle};
+pub use composite::effectiveness_admissible;
 pub use config::*;
 pub use controller::Controller;
 pub use error::{Error, FieldViolation, MAX_ECHO_CHARS, Result, echo, join_path};
@@ -40,3 +48,8 @@ pub use presets::{
     AEROSONDE_TRIM_AIRSPEED, DEFAULT_PRESET, aerosonde_effectiveness, preset, preset_names,
 };
 pub use step::{Estimates, StepInput, StepOutput};
+pub use tuning::{
+    AxisLoop, CompositeBandwidths, MAX_STEP_GAIN, NOISE_SHARE, ObserverBandwidth,
+    RATE_OVER_ATTITUDE, REVERSAL_THRESHOLD, derive_composite,
+};
+pub use yaw_reference::{GRAVITY, YawReference, coordinated_turn_rate};

@@ -1,29 +1,27 @@
 //! Named configurations: `preset(kind, name)`.
 //!
-//! Nominal control effectiveness (all presets): the Aerosonde of Beard and
-//! McLain's `mavsim` (second edition, `aerosonde_parameters.py`, the values
-//! in `airframes/aerosonde.toml`) at V_trim = 25 m/s:
+//! Every preset's vehicle is the Aerosonde of Beard and McLain's `mavsim`
+//! (second edition, `AirframeModel::aerosonde()`, the values of
+//! `airframes/aerosonde.toml`): its surface limits, trim airspeed and
+//! nominal control effectiveness at 25 m/s,
 //!
-//!     rho = 1.2682, S = 0.55, b = 2.8956, c = 0.18994
-//!     Jx = 0.8244, Jy = 1.135, Jz = 1.759, Jxz = 0.1204
-//!     Cl_da = 0.17, Cl_dr = 0.0024, Cm_de = -0.99, Cn_da = -0.011, Cn_dr = -0.069
-//!     qbar = rho V^2 / 2 = 396.3125 Pa,  qbar S = 217.9719 N/rad-ish
-//!     moments per rad: L = qbar S b [Cl_da, 0, Cl_dr] = [107.297, 0, 1.5148]
-//!                      M = qbar S c [0, Cm_de, 0]    = [0, -40.9876, 0]
-//!                      N = qbar S b [Cn_da, 0, Cn_dr] = [-6.9428, 0, -43.5500]
-//!     G = J^-1 [L; M; N], Gamma = Jx Jz - Jxz^2 = 1.435623:
-//!       p row = (Jz L + Jxz N) / Gamma = [130.8837, 0, -1.7964]
-//!       q row = M / Jy                 = [0, -36.1124, 0]
-//!       r row = (Jxz L + Jx N) / Gamma = [5.0117, 0, -24.8813]
+//!     G = [130.8837   0        -1.7964]
+//!         [  0      -36.1124    0     ]      rad/s^2 per rad
+//!         [  5.0117   0       -24.8813]
 //!
-//! Positive elevator pitches the nose down and positive rudder yaws left in
-//! this convention (negative diagonal); the sign is what matters to G_hat's
-//! projection and to the cascade's `control_signs`.
-
+//! (derived in `airframe_model.rs` and docs/controller.md). Positive elevator
+//! pitches the nose down and positive rudder yaws left in this convention
+//! (negative diagonal); the sign is what matters to G_hat's projection and to
+//! the cascade's `control_signs`. The composite `default` is written as
+//! loop bandwidths (`DEFAULT_BANDWIDTHS`) and its gains derived for this
+//! vehicle (`tuning`); `paper` is the paper's Table 2, raw.
 use std::f64::consts::PI;
+use std::sync::OnceLock;
 
+use crate::airframe_model::AirframeModel;
 use crate::config::*;
 use crate::kind::ControllerKind;
+use crate::tuning::{CompositeBandwidths, ObserverBandwidth, derive_composite};
 use crate::{Error, Result};
 
 const DEG: f64 = PI / 180.0;
@@ -40,28 +38,13 @@ fn symmetric(limit: f64) -> Range {
 
 /// Aerosonde nominal G at 25 m/s (derivation above).
 pub fn aerosonde_effectiveness() -> EffectivenessMatrix {
-    EffectivenessMatrix {
-        p: SurfaceRow {
-            aileron: 130.8837,
-            elevator: 0.0,
-            rudder: -1.7964,
-        },
-        q: SurfaceRow {
-            aileron: 0.0,
-            elevator: -36.1124,
-            rudder: 0.0,
-        },
-        r: SurfaceRow {
-            aileron: 5.0117,
-            elevator: 0.0,
-            rudder: -24.8813,
-        },
-    }
+    AirframeModel::aerosonde().nominal_effectiveness()
 }
 
 pub const AEROSONDE_TRIM_AIRSPEED: f64 = 25.0;
 
-/// Aileron and elevator +/-25 deg, rudder +/-30 deg.
+/// Aileron and elevator +/-25 deg, rudder +/-30 deg (the Aerosonde's, and
+/// an airframe file's when it gives none).
 pub fn default_surfaces() -> SurfaceLimits {
     SurfaceLimits {
         aileron: symmetric(25.0 * DEG),
@@ -79,13 +62,50 @@ pub fn default_sensor_range() -> SensorRange {
     }
 }
 
-/// The shipped composite configuration, tuned on the paper scenario
-/// (docs/controller.md lists every change from Table 2 and why).
-pub fn composite_default() -> CompositeConfig {
+/// The `default` preset's loop bandwidths, rad/s (`tuning::CompositeBandwidths`
+/// maps each to its gain). The ratios were chosen on the discrete per-axis
+/// loop (`tuning::AxisLoop`) for damping over a 3x G error and for the
+/// least noise per disturbance rejected; an axis whose noise, authority or
+/// control rate cannot carry them runs all its loops slower by one factor
+/// (the Aerosonde's pitch and yaw do, its roll does not).
+pub fn default_bandwidths() -> CompositeBandwidths {
+    CompositeBandwidths {
+        enabled: true,
+        attitude: Axes::splat(7.0),
+        rate: Axes::splat(49.0),
+        gyro: Axes::splat(30.0),
+        observer: ObserverBandwidth {
+            bandwidth: Axes::splat(2.0),
+            damping: 0.88,
+        },
+        observer_no_gyro: ObserverBandwidth {
+            bandwidth: Axes::splat(30.0),
+            damping: 0.84,
+        },
+        disturbance: Axes::splat(40.0),
+        disturbance_no_gyro: Axes::splat(15.0),
+        auxiliary: Axes::splat(10.0),
+        command_filter: Axes::splat(112.0),
+        output: Axes::splat(193.0),
+        output_no_gyro: Axes::splat(204.0),
+        model_error: 3.0,
+        // The paper scenario's sensors: 0.05 deg and 0.002 rad/s.
+        attitude_noise: 0.05 * DEG,
+        gyro_noise: 0.002,
+    }
+}
+
+/// The composite `default` before its gains are derived: every value the
+/// bandwidths do not set.
+fn composite_underived() -> CompositeConfig {
+    let model = AirframeModel::aerosonde();
     CompositeConfig {
-        surfaces: default_surfaces(),
+        surfaces: model.surfaces,
         sensor_range: default_sensor_range(),
         max_dt: 0.1,
+        control_period: 0.01,
+        yaw_mode: YawMode::Track,
+        bandwidths: default_bandwidths(),
         kinematics: KinematicsConfig {
             mode: KinematicsMode::Euler,
             b1: Axes::splat(2.0),
@@ -122,6 +142,7 @@ pub fn composite_default() -> CompositeConfig {
             kinematic_enabled: false,
             k1: Axes::splat(10.0),
             k2: Axes::splat(30.0),
+            k2_no_gyro: Axes::splat(10.5),
         },
         auxiliary: AuxiliaryConfig {
             tau1: Axes::splat(5.0),
@@ -132,25 +153,50 @@ pub fn composite_default() -> CompositeConfig {
         tracking: TrackingConfig {
             ke1: Axes::splat(5.0),
             ke2: Axes::splat(10.0),
+            cross_coupling: Axes::splat(1.0),
             filter_time_constant: 0.02,
             reference_filter_bandwidth: 20.0,
+            cancel_injections: false,
+            output_bandwidth: Axes::splat(0.0),
+            output_bandwidth_no_gyro: Axes::splat(0.0),
+            no_gyro_speed: Axes::splat(1.0),
         },
         effectiveness: EffectivenessConfig {
-            nominal: aerosonde_effectiveness(),
-            trim_airspeed: AEROSONDE_TRIM_AIRSPEED,
+            nominal: model.nominal_effectiveness(),
+            trim_airspeed: model.trim.airspeed,
             adaptation_enabled: true,
-            gamma: 0.5,
-            min_scale: 0.5,
-            max_scale: 2.0,
+            gamma: 10.0,
+            min_scale: 0.2,
+            max_scale: 5.0,
+            radius: 4.0,
+            min_singular: 0.1,
+            forgetting_time: 10.0,
+            regression_bandwidth: 20.0,
+            excitation: 0.2,
+            dead_zone: 0.5,
         },
     }
+}
+
+/// The shipped composite configuration: the bandwidths above, its gains
+/// derived for the Aerosonde (computed once).
+pub fn composite_default() -> CompositeConfig {
+    static DEFAULT: OnceLock<CompositeConfig> = OnceLock::new();
+    *DEFAULT.get_or_init(|| {
+        let mut c = composite_underived();
+        let natural = AirframeModel::aerosonde().natural_dynamics();
+        derive_composite(&mut c, Some(&natural)).expect("the default bandwidths are valid");
+        c
+    })
 }
 
 /// Exactly the paper's Table 2; what the table lacks keeps the default's
 /// value except where the paper's own equations suggest one (listed in
 /// docs/controller.md).
 pub fn composite_paper() -> CompositeConfig {
-    let mut c = composite_default();
+    let mut c = composite_underived();
+    c.bandwidths.enabled = false;
+    c.tracking.cancel_injections = true;
     c.kinematics = KinematicsConfig {
         mode: KinematicsMode::Constant,
         b1: Axes::splat(2.0),
@@ -167,6 +213,8 @@ pub fn composite_paper() -> CompositeConfig {
         kinematic_enabled: true,
         k1: Axes::splat(10.0),
         k2: Axes::splat(12.0),
+        // What the first release flew: K2 capped at c1_no_gyro / 2.
+        k2_no_gyro: Axes::splat(10.5),
     };
     c.tracking.ke1 = Axes::splat(10.0);
     c.tracking.ke2 = Axes::splat(2.0);
@@ -180,6 +228,8 @@ pub fn backstepping_default() -> BacksteppingConfig {
     BacksteppingConfig {
         surfaces: default_surfaces(),
         max_dt: 0.1,
+        control_period: 0.01,
+        yaw_mode: YawMode::Track,
         // The composite default's gains, so the comparison isolates what
         // the observers and the auxiliary system add.
         ke1: composite.tracking.ke1,
@@ -195,6 +245,8 @@ pub fn cascade_default() -> CascadeConfig {
     CascadeConfig {
         surfaces: default_surfaces(),
         max_dt: 0.1,
+        control_period: 0.01,
+        yaw_mode: YawMode::Track,
         roll_time_constant: 0.4,
         pitch_time_constant: 0.4,
         max_rates: Axes::new(70.0 * DEG, 60.0 * DEG, 50.0 * DEG),

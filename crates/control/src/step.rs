@@ -88,6 +88,9 @@ pub struct StepOutput {
     pub fault_observable: bool,
     /// wrap(attitude estimate - reference), rad.
     pub tracking_error: Vector3<f64>,
+    /// The reference tracked, rad: the given one, with the turn of the
+    /// commanded bank added to yaw in `coordinated` yaw mode.
+    pub reference: Vector3<f64>,
 }
 
 impl StepOutput {
@@ -97,6 +100,7 @@ impl StepOutput {
             .iter()
             .chain(self.unsaturated.iter())
             .chain(self.tracking_error.iter())
+            .chain(self.reference.iter())
             .all(|v| v.is_finite())
             && self.estimates.is_finite()
     }

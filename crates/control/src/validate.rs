@@ -134,6 +134,7 @@ fn composite(c: &mut Checker, cfg: &CompositeConfig) {
         }
     }
     c.positive("max_dt", cfg.max_dt);
+    c.positive("control_period", cfg.control_period);
     c.axes("kinematics.b1", &cfg.kinematics.b1, Checker::positive);
     let o = &cfg.observer;
     c.axes("observer.a1", &o.a1, Checker::non_negative);
@@ -167,12 +168,22 @@ fn composite(c: &mut Checker, cfg: &CompositeConfig) {
     c.non_negative("fault.reference_window", cfg.fault.reference_window);
     c.axes("disturbance.k1", &cfg.disturbance.k1, Checker::positive);
     c.axes("disturbance.k2", &cfg.disturbance.k2, Checker::positive);
+    c.axes(
+        "disturbance.k2_no_gyro",
+        &cfg.disturbance.k2_no_gyro,
+        Checker::positive,
+    );
     c.axes("auxiliary.tau1", &cfg.auxiliary.tau1, Checker::positive);
     c.axes("auxiliary.tau2", &cfg.auxiliary.tau2, Checker::positive);
     c.positive("auxiliary.zeta1_limit", cfg.auxiliary.zeta1_limit);
     c.positive("auxiliary.zeta2_limit", cfg.auxiliary.zeta2_limit);
     c.axes("tracking.ke1", &cfg.tracking.ke1, Checker::positive);
     c.axes("tracking.ke2", &cfg.tracking.ke2, Checker::positive);
+    c.axes(
+        "tracking.cross_coupling",
+        &cfg.tracking.cross_coupling,
+        Checker::positive,
+    );
     c.positive(
         "tracking.filter_time_constant",
         cfg.tracking.filter_time_constant,
@@ -181,10 +192,45 @@ fn composite(c: &mut Checker, cfg: &CompositeConfig) {
         "tracking.reference_filter_bandwidth",
         cfg.tracking.reference_filter_bandwidth,
     );
+    c.axes(
+        "tracking.output_bandwidth",
+        &cfg.tracking.output_bandwidth,
+        Checker::non_negative,
+    );
+    c.axes(
+        "tracking.no_gyro_speed",
+        &cfg.tracking.no_gyro_speed,
+        |c, path, v| {
+            if !(v.is_finite() && v > 0.0 && v <= 1.0) {
+                c.fail(path, format!("must be in (0, 1], got {v}"));
+            }
+        },
+    );
+    c.axes(
+        "tracking.output_bandwidth_no_gyro",
+        &cfg.tracking.output_bandwidth_no_gyro,
+        Checker::non_negative,
+    );
     let e = &cfg.effectiveness;
     c.effectiveness("effectiveness.nominal", &e.nominal);
     c.positive("effectiveness.trim_airspeed", e.trim_airspeed);
     c.non_negative("effectiveness.gamma", e.gamma);
+    c.positive("effectiveness.radius", e.radius);
+    c.positive("effectiveness.forgetting_time", e.forgetting_time);
+    c.positive("effectiveness.regression_bandwidth", e.regression_bandwidth);
+    c.positive("effectiveness.excitation", e.excitation);
+    c.non_negative("effectiveness.dead_zone", e.dead_zone);
+    if c.finite("effectiveness.min_singular", e.min_singular)
+        && !(e.min_singular > 0.0 && e.min_singular <= 1.0)
+    {
+        c.fail(
+            "effectiveness.min_singular",
+            format!(
+                "must be in (0, 1] so the nominal is admissible, got {}",
+                e.min_singular
+            ),
+        );
+    }
     c.positive("effectiveness.min_scale", e.min_scale);
     if c.finite("effectiveness.max_scale", e.max_scale) && e.min_scale.is_finite() {
         if e.min_scale > 1.0 {
@@ -203,11 +249,15 @@ fn composite(c: &mut Checker, cfg: &CompositeConfig) {
             );
         }
     }
+    if cfg.bandwidths.enabled && c.violations.is_empty() {
+        c.violations.extend(crate::tuning::check_composite(cfg));
+    }
 }
 
 fn backstepping(c: &mut Checker, cfg: &BacksteppingConfig) {
     c.surfaces("surfaces", &cfg.surfaces);
     c.positive("max_dt", cfg.max_dt);
+    c.positive("control_period", cfg.control_period);
     c.axes("ke1", &cfg.ke1, Checker::positive);
     c.axes("ke2", &cfg.ke2, Checker::positive);
     c.effectiveness("effectiveness", &cfg.effectiveness);
@@ -221,6 +271,7 @@ fn backstepping(c: &mut Checker, cfg: &BacksteppingConfig) {
 fn cascade(c: &mut Checker, cfg: &CascadeConfig) {
     c.surfaces("surfaces", &cfg.surfaces);
     c.positive("max_dt", cfg.max_dt);
+    c.positive("control_period", cfg.control_period);
     c.positive("roll_time_constant", cfg.roll_time_constant);
     c.positive("pitch_time_constant", cfg.pitch_time_constant);
     c.axes("max_rates", &cfg.max_rates, Checker::positive);

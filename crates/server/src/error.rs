@@ -8,15 +8,19 @@ use skyhold_control::echo;
 
 /// Which precondition a request failed: the session's sequence (a step
 /// number that went backwards), its state (a step that would have made it
-/// non-finite), or the session itself (it is FAILED and must be reset).
+/// non-finite), the session itself (it is FAILED and must be reset), or
+/// its progress (it is behind the steps the client saw accepted: a restart
+/// or a failover lost steps the state store had not committed yet).
 /// Clients tell them apart: the first is a client bug or a stale retry, the
 /// second a session fed inputs outside its model, the third a session the
-/// server could not keep serving.
+/// server could not keep serving, the fourth a call to re-send the steps
+/// after the session's `last_sequence`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Precondition {
     Sequence,
     State,
     Failed,
+    Behind,
 }
 
 impl Precondition {
@@ -26,6 +30,7 @@ impl Precondition {
             Precondition::Sequence => "SEQUENCE",
             Precondition::State => "STATE",
             Precondition::Failed => "FAILED",
+            Precondition::Behind => "BEHIND",
         }
     }
 }

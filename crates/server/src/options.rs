@@ -292,6 +292,10 @@ pub const MIN_MESSAGE_SIZE: usize = 4096;
 /// The address `skyhold serve` listens on, and `skyhold health` asks, by default.
 pub const DEFAULT_ADDR: &str = "127.0.0.1:50051";
 
+/// Where `skyhold serve` keeps its sessions by default, relative to its
+/// working directory.
+pub const DEFAULT_STATE_DIR: &str = "skyhold-state";
+
 server_options! {
     /// Address to listen on, HOST:PORT; port 0 picks a free port.
     addr: SocketAddr = DEFAULT_ADDR.parse().expect("valid default address"),
@@ -367,6 +371,25 @@ server_options! {
     /// Address of the Prometheus endpoint (GET /metrics over HTTP),
     /// HOST:PORT; port 0 picks a free port; unset serves no metrics.
     metrics_addr: Option<SocketAddr> = None, env "SKYHOLD_METRICS_ADDR", value "HOST:PORT";
+    /// Directory of the embedded state store (created if missing): every
+    /// session outlives the process and is back, at the sequence it had,
+    /// when the server starts again on the same directory. Empty keeps
+    /// sessions in memory only. One server at a time: a second one on a
+    /// directory in use refuses to start.
+    state_dir: Option<PathBuf> = Some(PathBuf::from(DEFAULT_STATE_DIR)),
+        env "SKYHOLD_STATE_DIR", value "DIR";
+    /// Longest time an accepted step waits before the state store commits
+    /// it (with the other steps of that interval, in one write).
+    commit_interval: Duration = Duration::from_millis(5),
+        env "SKYHOLD_COMMIT_INTERVAL", value "DURATION";
+    /// A session's whole state is rewritten (a checkpoint) every this many
+    /// steps, and the steps logged before it are dropped; also on create,
+    /// reset and graceful shutdown.
+    checkpoint_every: u64 = 1000, env "SKYHOLD_CHECKPOINT_EVERY", value "N";
+    /// Answer a step only once the state store has committed it: nothing
+    /// answered is lost in a crash, even for a client that does not replay,
+    /// at the cost of a disk write in every answer's latency.
+    sync_commit: bool = false, env "SKYHOLD_SYNC_COMMIT", value "BOOL";
 }
 
 impl ServerOptions {
@@ -383,6 +406,11 @@ impl ServerOptions {
             ),
             ("max_connections", self.max_connections, 1),
             ("max_message_size", self.max_message_size, MIN_MESSAGE_SIZE),
+            (
+                "checkpoint_every",
+                usize::try_from(self.checkpoint_every).unwrap_or(usize::MAX),
+                1,
+            ),
         ] {
             if value < least {
                 return Err(format!("{key} must be at least {least}"));
@@ -391,6 +419,7 @@ impl ServerOptions {
         for (key, value) in [
             ("request_timeout", self.request_timeout),
             ("handshake_timeout", self.handshake_timeout),
+            ("commit_interval", self.commit_interval),
         ] {
             if value.is_zero() {
                 return Err(format!("{key} must be positive"));

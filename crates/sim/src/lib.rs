@@ -7,9 +7,9 @@
 //! use skyhold_sim::{self as sim, Airframe, Scenario};
 //!
 //! let scenario = Scenario::paper();                  // or Scenario::by_name("paper")
-//! let airframe = Airframe::aerosonde();              // or Airframe::from_file("my.toml")
+//! let airframe = Airframe::aerosonde();              // or Airframe::from_file("my.toml") (AirframeFile)
 //! let mut config = preset(ControllerKind::Composite, "default").unwrap();
-//! sim::configure_for(&scenario, &mut config);        // surface limits, sensor range
+//! sim::configure_for(&scenario, &airframe, &mut config).unwrap(); // the vehicle as its model
 //! let result = sim::run(&scenario, &config, &airframe, 1).unwrap();
 //! println!("{:?}", result.summary.max_abs_tracking_error_deg_after_5s);
 //! // result.trace.samples: one `Sample` per controller step (truth, measurement,
@@ -17,8 +17,11 @@
 //! ```
 //!
 //! Parts, one per file:
-//! - `airframe`: the TOML airframe (embedded default: `airframes/aerosonde.toml`,
-//!   the Aerosonde of Beard and McLain's mavsim), `effectiveness_at(V)` = the true G.
+//! - `airframe`: the TOML airframe files of `skyhold_control::AirframeModel`
+//!   (embedded default: `airframes/aerosonde.toml`, the Aerosonde of Beard and
+//!   McLain's mavsim); its `effectiveness_at(V)` is the true G.
+//! - `feasibility`: the surface deflections a scenario's reference needs.
+//! - `chatter`: reversals and rates of the surface commands.
 //! - `aerodynamics`: the moment model and the flow angles alpha, beta as
 //!   functions of the attitude (level-trim small-perturbation reading).
 //! - `plant`: rigid-body rotational dynamics with Jxz, Euler kinematics, RK4,
@@ -44,6 +47,8 @@
 
 mod aerodynamics;
 pub mod airframe;
+pub mod chatter;
+pub mod feasibility;
 mod metrics;
 mod plant;
 mod runner;
@@ -52,8 +57,11 @@ mod sensors;
 mod stop;
 mod trace;
 
-pub use airframe::{AEROSONDE_TOML, Airframe};
-pub use metrics::{EdgeSettle, SETTLE_AVERAGE_S, Summary, SurfaceValues};
+pub use airframe::{AEROSONDE_TOML, Airframe, AirframeFile};
+pub use chatter::{CHATTER_REVERSALS_PER_S, Chatter, chatter, reversals};
+pub use metrics::{
+    EdgeSettle, SETTLE_AVERAGE_S, Summary, SurfaceValues, Truth, effectiveness_error,
+};
 pub use plant::{Plant, State};
 pub use runner::{AttitudeController, RunResult, configure_for, run, run_with};
 pub use scenario::Scenario;

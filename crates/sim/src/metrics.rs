@@ -1,8 +1,8 @@
 //! The summary of a run, per controller. Errors are in degrees, times in s.
 //!
-//! - `max_abs_tracking_error_deg_after_5s`, `rms_tracking_error_deg` (whole
-//!   run) and `rms_tracking_error_deg_after_5s`: true attitude against the
-//!   reference, yaw wrapped.
+//! - `max_abs_tracking_error_deg_after_5s` (and `_after_10s`),
+//!   `rms_tracking_error_deg` (whole run) and `rms_tracking_error_deg_after_5s`:
+//!   true attitude against the reference, yaw wrapped.
 //! - `max_tracking_error_minus_drift_deg_after_5s`: max over t >= 5 s of
 //!   |tracking error| - |sensor drift|, the offset a controller keeps beyond
 //!   the drift (what bounds the no-gyro case, where the drift is unobservable).
@@ -23,6 +23,16 @@
 //! - `surfaces_within_limits`: every command stayed within the plant's limits.
 //! - `clipped_fraction`: share of steps each sensor channel was clipped.
 //! - `lost_control` with `lost_control_reason` and `completed_s`.
+//! - `surface_rate_deg_s` (mean |du/dt| of the applied command),
+//!   `command_reversals_per_s` and `chattering` (see `chatter.rs`).
+//! - `effectiveness_error_start`, `effectiveness_error_end`: how far the
+//!   controller's effectiveness model is from the plant's,
+//!   `|D^-1 (G_hat - G)|_F` with `D = diag(|G_ii|)` (each row in units of its
+//!   axis's own authority), at the first and the last step; `null` for a
+//!   controller without one (the cascade).
+//! - `required_surface_share`, `reference_feasible`: the share of each
+//!   surface's limit the scenario's reference needs (`feasibility.rs`); an
+//!   infeasible reference is reported, not graded.
 //!
 //! Values over an empty window (a run that ended early) are `null` in JSON.
 
@@ -70,6 +80,8 @@ pub struct Summary {
     /// Simulated time reached, s.
     pub completed_s: f64,
     pub max_abs_tracking_error_deg_after_5s: Axes,
+    /// The same after 10 s: what is left once an adaptation has had time.
+    pub max_abs_tracking_error_deg_after_10s: Axes,
     pub rms_tracking_error_deg: Axes,
     pub rms_tracking_error_deg_after_5s: Axes,
     pub max_tracking_error_minus_drift_deg_after_5s: Axes,
@@ -85,8 +97,41 @@ pub struct Summary {
     pub max_abs_surface_deg: SurfaceValues,
     pub fault_observable: bool,
     pub clipped_fraction: Axes,
+    /// Mean |du/dt| per surface, deg/s.
+    pub surface_rate_deg_s: SurfaceValues,
+    /// Reversals of each surface's command per second (chatter.rs).
+    pub command_reversals_per_s: SurfaceValues,
+    /// Any surface reversing more than 5 times a second.
+    pub chattering: bool,
+    pub effectiveness_error_start: Option<f64>,
+    pub effectiveness_error_end: Option<f64>,
+    pub required_surface_share: SurfaceValues,
+    pub reference_feasible: bool,
     /// Mean wall time of one controller step, us (machine-dependent).
     pub mean_step_time_us: f64,
+}
+
+/// What the summary compares a run with: the plant's own effectiveness and
+/// surface limits, and what the reference needs of them.
+pub struct Truth {
+    pub effectiveness: nalgebra::Matrix3<f64>,
+    pub limits: skyhold_control::SurfaceLimits,
+    pub required_surface_share: SurfaceValues,
+}
+
+/// `|D^-1 (G_hat - G)|_F`, `D = diag(|G_ii|)`; `None` for an all-zero G_hat.
+pub fn effectiveness_error(
+    g_hat: &nalgebra::Matrix3<f64>,
+    g: &nalgebra::Matrix3<f64>,
+) -> Option<f64> {
+    if g_hat.iter().all(|&v| v == 0.0) {
+        return None;
+    }
+    let d = g_hat - g;
+    Some(
+        nalgebra::Matrix3::from_fn(|i, j| d[(i, j)] / g[(i, i)].abs().max(f64::MIN_POSITIVE))
+            .norm(),
+    )
 }
 
 /// Per-axis max of `f` over the samples with t >= `from` (NaN if none).
@@ -113,7 +158,12 @@ fn rms_after(samples: &[Sample], from: f64) -> Axes {
     Axes::from(r)
 }
 
-pub fn summarize(scenario: &Scenario, trace: &Trace, stop: Option<&Stop>) -> Summary {
+pub fn summarize(
+    scenario: &Scenario,
+    trace: &Trace,
+    stop: Option<&Stop>,
+    truth: &Truth,
+) -> Summary {
     let s = &trace.samples;
     let dt = 1.0 / scenario.control_rate_hz;
     let (lost_control, lost_control_reason) = match stop {
@@ -134,9 +184,9 @@ pub fn summarize(scenario: &Scenario, trace: &Trace, stop: Option<&Stop>) -> Sum
         [0, 1, 2].map(|i| wrap_angle(e[i]).abs().to_degrees())
     });
     let limits = [
-        scenario.surfaces.aileron,
-        scenario.surfaces.elevator,
-        scenario.surfaces.rudder,
+        truth.limits.aileron,
+        truth.limits.elevator,
+        truth.limits.rudder,
     ];
     let within = s.iter().all(|x| {
         (0..3).all(|i| {
@@ -157,6 +207,8 @@ pub fn summarize(scenario: &Scenario, trace: &Trace, stop: Option<&Stop>) -> Sum
     };
     let clipped = [0, 1, 2].map(|i| share(s.iter().filter(|x| x.clipped[i]).count()));
     let max_surface = max_after(s, f64::NEG_INFINITY, |x, i| x.applied[i].abs().to_degrees());
+    let applied: Vec<_> = s.iter().map(|x| x.applied).collect();
+    let chatter = crate::chatter::chatter(&applied, &truth.limits, dt, completed_s);
     Summary {
         controller: trace.controller.clone(),
         seed: trace.seed,
@@ -164,6 +216,9 @@ pub fn summarize(scenario: &Scenario, trace: &Trace, stop: Option<&Stop>) -> Sum
         lost_control_reason,
         completed_s,
         max_abs_tracking_error_deg_after_5s: max_after(s, 5.0, |x, i| {
+            x.tracking_error[i].abs().to_degrees()
+        }),
+        max_abs_tracking_error_deg_after_10s: max_after(s, 10.0, |x, i| {
             x.tracking_error[i].abs().to_degrees()
         }),
         rms_tracking_error_deg: rms_after(s, f64::NEG_INFINITY),
@@ -191,6 +246,23 @@ pub fn summarize(scenario: &Scenario, trace: &Trace, stop: Option<&Stop>) -> Sum
         },
         fault_observable: s.last().is_some_and(|x| x.output.fault_observable),
         clipped_fraction: Axes::from(clipped),
+        surface_rate_deg_s: chatter.surface_rate_deg_s,
+        command_reversals_per_s: chatter.command_reversals_per_s,
+        chattering: chatter.chattering,
+        effectiveness_error_start: s.first().and_then(|x| {
+            effectiveness_error(&x.output.estimates.effectiveness, &truth.effectiveness)
+        }),
+        effectiveness_error_end: s.last().and_then(|x| {
+            effectiveness_error(&x.output.estimates.effectiveness, &truth.effectiveness)
+        }),
+        required_surface_share: truth.required_surface_share,
+        reference_feasible: [
+            truth.required_surface_share.aileron,
+            truth.required_surface_share.elevator,
+            truth.required_surface_share.rudder,
+        ]
+        .iter()
+        .all(|&share| share <= 1.0),
         mean_step_time_us: if s.is_empty() {
             f64::NAN
         } else {
@@ -287,6 +359,13 @@ fn worst_axes(items: &[&Summary], f: impl Fn(&Summary) -> Axes) -> Axes {
     w
 }
 
+/// The largest of an optional value over runs; `None` if any run has none.
+fn worst_option(runs: &[Summary], f: impl Fn(&Summary) -> Option<f64>) -> Option<f64> {
+    runs.iter()
+        .map(f)
+        .try_fold(f64::NEG_INFINITY, |m, x| Some(m.max(x?)))
+}
+
 impl Summary {
     /// The worst case over several runs of one controller (several seeds):
     /// the largest error, settling time and saturation, any loss of control,
@@ -327,6 +406,9 @@ impl Summary {
             max_abs_tracking_error_deg_after_5s: worst_axes(&items, |s| {
                 s.max_abs_tracking_error_deg_after_5s
             }),
+            max_abs_tracking_error_deg_after_10s: worst_axes(&items, |s| {
+                s.max_abs_tracking_error_deg_after_10s
+            }),
             rms_tracking_error_deg: worst_axes(&items, |s| s.rms_tracking_error_deg),
             rms_tracking_error_deg_after_5s: worst_axes(&items, |s| {
                 s.rms_tracking_error_deg_after_5s
@@ -350,6 +432,21 @@ impl Summary {
             },
             fault_observable: runs.iter().all(|s| s.fault_observable),
             clipped_fraction: worst_axes(&items, |s| s.clipped_fraction),
+            surface_rate_deg_s: SurfaceValues {
+                aileron: max(|s| s.surface_rate_deg_s.aileron),
+                elevator: max(|s| s.surface_rate_deg_s.elevator),
+                rudder: max(|s| s.surface_rate_deg_s.rudder),
+            },
+            command_reversals_per_s: SurfaceValues {
+                aileron: max(|s| s.command_reversals_per_s.aileron),
+                elevator: max(|s| s.command_reversals_per_s.elevator),
+                rudder: max(|s| s.command_reversals_per_s.rudder),
+            },
+            chattering: runs.iter().any(|s| s.chattering),
+            effectiveness_error_start: worst_option(runs, |s| s.effectiveness_error_start),
+            effectiveness_error_end: worst_option(runs, |s| s.effectiveness_error_end),
+            required_surface_share: first.required_surface_share,
+            reference_feasible: runs.iter().all(|s| s.reference_feasible),
             mean_step_time_us: max(|s| s.mean_step_time_us),
         })
     }

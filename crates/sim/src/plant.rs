@@ -16,8 +16,7 @@ use nalgebra::{Matrix3, Vector3};
 
 use crate::aerodynamics::{flow_angles, moments};
 use crate::airframe::Airframe;
-use skyhold_control::SurfaceLimits;
-use skyhold_control::wrap_angle;
+use skyhold_control::{SurfaceLimits, coordinated_turn_rate, wrap_angle};
 
 /// Rotational state.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -35,29 +34,43 @@ pub struct Plant {
     inertia_inv: Matrix3<f64>,
     airspeed: f64,
     course: f64,
+    /// Whether the flight path turns with the bank (a coordinated turn,
+    /// `chi' = g tan(phi) / V`) instead of being held (the gimbal reading).
+    turning: bool,
     limits: SurfaceLimits,
     state: State,
 }
 
 impl Plant {
     /// A plant at `airspeed` flying the trim path of course `course` (rad),
-    /// starting from `state`.
+    /// starting from `state`, with its airframe's surface limits. With
+    /// `turning`, the path turns with the bank.
     pub fn new(
         airframe: &Airframe,
         airspeed: f64,
         course: f64,
-        limits: SurfaceLimits,
+        turning: bool,
         state: State,
     ) -> Self {
         Self {
             inertia: airframe.inertia_matrix(),
             inertia_inv: airframe.inertia_inverse(),
+            limits: airframe.surfaces,
             airframe: airframe.clone(),
             airspeed,
             course,
-            limits,
+            turning,
             state,
         }
+    }
+
+    /// The course of the flight path now, rad.
+    pub fn course(&self) -> f64 {
+        self.course
+    }
+
+    pub fn limits(&self) -> SurfaceLimits {
+        self.limits
     }
 
     pub fn state(&self) -> State {
@@ -132,6 +145,11 @@ impl Plant {
             rates: s.rates + (k1.rates + 2.0 * k2.rates + 2.0 * k3.rates + k4.rates) * (h / 6.0),
         };
         next.attitude.z = wrap_angle(next.attitude.z);
+        if self.turning {
+            // The path turns with the mean bank over the step.
+            let phi = 0.5 * (s.attitude.x + next.attitude.x);
+            self.course = wrap_angle(self.course + coordinated_turn_rate(phi, self.airspeed) * h);
+        }
         self.state = next;
     }
 }
@@ -157,26 +175,12 @@ pub fn euler_rates(phi: f64, theta: f64) -> Matrix3<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use skyhold_control::Range;
-
-    fn limits(deg: f64) -> SurfaceLimits {
-        let r = Range {
-            min: -deg.to_radians(),
-            max: deg.to_radians(),
-        };
-        SurfaceLimits {
-            aileron: r,
-            elevator: r,
-            rudder: r,
-        }
-    }
-
     fn trim_plant(airframe: &Airframe) -> Plant {
         let state = State {
             attitude: Vector3::new(0.0, airframe.trim.theta, 0.0),
             rates: Vector3::zeros(),
         };
-        Plant::new(airframe, airframe.trim.airspeed, 0.0, limits(30.0), state)
+        Plant::new(airframe, airframe.trim.airspeed, 0.0, false, state)
     }
 
     #[test]
@@ -232,7 +236,7 @@ mod tests {
         free.step(
             0.0,
             1e-3,
-            &Vector3::new(30f64.to_radians(), 0.0, 0.0),
+            &Vector3::new(a.surfaces.aileron.max, 0.0, 0.0),
             |_| Vector3::zeros(),
         );
         clipped.step(0.0, 1e-3, &Vector3::new(5.0, 0.0, 0.0), |_| {

@@ -7,14 +7,15 @@ use std::time::Instant;
 use nalgebra::Vector3;
 
 use crate::airframe::Airframe;
-use crate::metrics::{Summary, summarize};
+use crate::feasibility::required_surface_share;
+use crate::metrics::{Summary, Truth, summarize};
 use crate::plant::{Plant, State};
 use crate::scenario::Scenario;
 use crate::sensors::Sensors;
 use crate::stop::Stop;
 use crate::trace::{Sample, Trace};
 use skyhold_control::wrap_angle;
-use skyhold_control::{Controller, ControllerConfig, StepInput, StepOutput};
+use skyhold_control::{Controller, ControllerConfig, StepInput, StepOutput, YawMode, YawReference};
 use skyhold_control::{Error, Result};
 
 /// Anything that can be flown in the loop: `control::Controller` or a
@@ -58,20 +59,36 @@ pub fn run(
     )
 }
 
-/// Tells a controller configuration what an integrator would: the plant's
-/// surface limits and, for `composite`, the attitude sensor's range (when the
-/// scenario clips). Gains and the nominal effectiveness are left as they are.
-pub fn configure_for(scenario: &Scenario, config: &mut ControllerConfig) {
+/// Tells a controller configuration what an integrator would: the vehicle's
+/// model `model` (its surface limits, trim airspeed and nominal
+/// effectiveness, and the gains derived for them, `for_airframe`), the
+/// scenario's control period and yaw mode and, for `composite`, the attitude
+/// sensor's range (when the scenario clips). `model` is the plant's airframe
+/// unless a mismatch is wanted.
+pub fn configure_for(
+    scenario: &Scenario,
+    model: &Airframe,
+    config: &mut ControllerConfig,
+) -> Result<()> {
+    let period = 1.0 / scenario.control_rate_hz;
     match config {
         ControllerConfig::Composite(c) => {
-            c.surfaces = scenario.surfaces;
+            c.control_period = period;
+            c.yaw_mode = scenario.yaw_mode;
             if scenario.clipping {
                 c.sensor_range = scenario.sensor_range;
             }
         }
-        ControllerConfig::Backstepping(c) => c.surfaces = scenario.surfaces,
-        ControllerConfig::Cascade(c) => c.surfaces = scenario.surfaces,
+        ControllerConfig::Backstepping(c) => {
+            c.control_period = period;
+            c.yaw_mode = scenario.yaw_mode;
+        }
+        ControllerConfig::Cascade(c) => {
+            c.control_period = period;
+            c.yaw_mode = scenario.yaw_mode;
+        }
     }
+    config.for_airframe(model)
 }
 
 /// Flies `scenario` with any controller.
@@ -102,12 +119,18 @@ pub fn run_with(
             break;
         }
     }
+    let truth = Truth {
+        effectiveness: airframe.effectiveness_at(flight.airspeed),
+        limits: airframe.surfaces,
+        required_surface_share: required_surface_share(scenario, airframe),
+    };
     let trace = Trace {
         controller: label.to_string(),
         seed,
+        limits: airframe.surfaces,
         samples: flight.samples,
     };
-    let summary = summarize(scenario, &trace, flight.stop.as_ref());
+    let summary = summarize(scenario, &trace, flight.stop.as_ref(), &truth);
     Ok(RunResult { trace, summary })
 }
 
@@ -118,6 +141,10 @@ struct Flight<'a> {
     sensors: Sensors,
     airspeed: f64,
     theta_trim: f64,
+    /// The reference graded against, by the scenario's yaw mode.
+    yaw: YawReference,
+    reference: Vector3<f64>,
+    trim_airspeed: f64,
     /// Control period, plant substeps per control step and their length.
     dt: f64,
     substeps: usize,
@@ -135,13 +162,8 @@ impl<'a> Flight<'a> {
             attitude: Vector3::new(0.0, theta_trim, scenario.course),
             rates: Vector3::zeros(),
         };
-        let plant = Plant::new(
-            airframe,
-            airspeed,
-            scenario.course,
-            scenario.surfaces,
-            start,
-        );
+        let turning = scenario.yaw_mode == YawMode::Coordinated;
+        let plant = Plant::new(airframe, airspeed, scenario.course, turning, start);
         let substeps = scenario.substeps();
         let dt = 1.0 / scenario.control_rate_hz;
         let steps = (scenario.duration * scenario.control_rate_hz).round() as usize;
@@ -151,6 +173,9 @@ impl<'a> Flight<'a> {
             sensors: Sensors::new(scenario, seed),
             airspeed,
             theta_trim,
+            yaw: YawReference::default(),
+            reference: start.attitude,
+            trim_airspeed: airframe.trim.airspeed,
             dt,
             substeps,
             h: dt / substeps as f64,
@@ -171,17 +196,30 @@ impl<'a> Flight<'a> {
         let state = self.plant.state();
         let fault = scenario.fault_at(t);
         let m = self.sensors.measure(&state.attitude, &state.rates, &fault);
-        let (reference, reference_rates) = scenario.reference_at(t, self.theta_trim);
+        let (given, given_rates) = scenario.reference_at(t, self.theta_trim);
         let input = StepInput {
             dt: self.dt,
             attitude: m.attitude,
             gyro: m.gyro,
             airspeed: scenario.airspeed_to_controller.then_some(self.airspeed),
-            reference,
+            reference: given,
             reference_rates: scenario
                 .reference_rates_to_controller
-                .then_some(reference_rates),
+                .then_some(given_rates),
         };
+        // What the run is graded against: the given reference in the
+        // scenario's yaw mode at the true airspeed, as the controllers form it.
+        let (reference, reference_rates) = self.yaw.apply(
+            scenario.yaw_mode,
+            &StepInput {
+                airspeed: Some(self.airspeed),
+                reference_rates: Some(given_rates),
+                ..input
+            },
+            self.trim_airspeed,
+        );
+        let reference_rates = reference_rates.unwrap_or(given_rates);
+        self.reference = reference;
         let clock = Instant::now();
         let output = match controller.step(&input) {
             Ok(output) => output,
@@ -245,11 +283,7 @@ impl<'a> Flight<'a> {
             return false;
         }
         if self.stop.is_none()
-            && let Some(reason) = outside_envelope(
-                scenario,
-                &next,
-                &scenario.reference_at(t + dt, self.theta_trim).0,
-            )
+            && let Some(reason) = outside_envelope(scenario, &next, &self.reference)
         {
             // Keep flying: the errors after a loss of control are part of the record.
             self.stop = Some(Stop::LostControl { t: t + dt, reason });

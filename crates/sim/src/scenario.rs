@@ -9,8 +9,13 @@
 //! s(t)      = [3, -2, 4] deg * (1 + erf((t - 8) / 1.5)) / 2         attitude-sensor drift
 //! noise     = 0.05 deg (attitude), 0.002 rad/s (gyro), Gaussian standard deviations
 //! range     = roll +/-22 deg, pitch +/-20 deg, yaw unclipped (wrapped)
-//! surfaces  = aileron +/-25 deg, elevator +/-25 deg, rudder +/-30 deg
 //! ```
+//!
+//! The surfaces and their limits are the airframe's (the Aerosonde's:
+//! aileron and elevator +/-25 deg, rudder +/-30 deg). In the `coordinated`
+//! yaw mode the flight path turns with the bank (`chi' = g tan(phi) / V`)
+//! and the yaw reference follows the turn of the commanded bank instead of
+//! stepping: the yaw step (a sideslip while the path is held) is dropped.
 //!
 //! Every part can be switched off for ablations (`fault`, `clipping`, `gust`,
 //! `harmonic`, `noise`, `gyro`). Angles are stored in rad, the `paper`
@@ -20,7 +25,7 @@ use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
 use skyhold_control::{Error, FieldViolation, Result};
-use skyhold_control::{Range, SensorRange, SurfaceLimits};
+use skyhold_control::{Range, SensorRange, YawMode};
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Scenario {
@@ -51,8 +56,11 @@ pub struct Scenario {
     /// Range of the attitude sensor; applied only when `clipping` is on.
     pub sensor_range: SensorRange,
     pub clipping: bool,
-    /// Surface deflection limits, rad, enforced by the plant.
-    pub surfaces: SurfaceLimits,
+    /// `track`: the path is held and the yaw reference steps; `coordinated`:
+    /// the path turns with the bank and the yaw reference follows the turn
+    /// of the commanded bank (the controllers fly the same mode).
+    #[serde(default)]
+    pub yaw_mode: YawMode,
     pub envelope: Envelope,
 }
 
@@ -189,11 +197,7 @@ impl Scenario {
                 yaw: None,
             },
             clipping: true,
-            surfaces: SurfaceLimits {
-                aileron: sym(25.0),
-                elevator: sym(25.0),
-                rudder: sym(30.0),
-            },
+            yaw_mode: YawMode::Track,
             envelope: Envelope {
                 max_roll: 80f64.to_radians(),
                 max_pitch: 60f64.to_radians(),
@@ -214,10 +218,16 @@ impl Scenario {
         }
     }
 
-    /// Reference attitude and its rates at `t`; pitch is offset by the trim pitch.
+    /// The reference attitude and its rates at `t` given to the controller;
+    /// pitch is offset by the trim pitch. In the `coordinated` yaw mode the
+    /// yaw step is dropped (the controller adds the turn of the bank, and
+    /// `runner` grades against the same turn).
     pub fn reference_at(&self, t: f64, theta_trim: f64) -> (Vector3<f64>, Vector3<f64>) {
         let (s, ds) = smooth_step(t, self.reference.start, self.reference.width);
-        let r = self.reference.target;
+        let mut r = self.reference.target;
+        if self.yaw_mode == YawMode::Coordinated {
+            r.z = 0.0;
+        }
         (
             Vector3::new(r.x * s, theta_trim + r.y * s, self.course + r.z * s),
             r * ds,
@@ -341,9 +351,6 @@ impl Scenario {
             }
         }
         let ranges = [
-            ("surfaces.aileron", Some(self.surfaces.aileron)),
-            ("surfaces.elevator", Some(self.surfaces.elevator)),
-            ("surfaces.rudder", Some(self.surfaces.rudder)),
             ("sensor_range.roll", self.sensor_range.roll),
             ("sensor_range.pitch", self.sensor_range.pitch),
             ("sensor_range.yaw", self.sensor_range.yaw),
@@ -410,12 +417,15 @@ mod tests {
         let mut s = Scenario::paper();
         s.duration = -1.0;
         s.control_rate_hz = 300.0;
-        s.surfaces.rudder = Range {
+        s.sensor_range.pitch = Some(Range {
             min: 0.1,
             max: -0.1,
-        };
+        });
         let fields: Vec<_> = s.validate().into_iter().map(|v| v.field).collect();
-        assert_eq!(fields, ["duration", "control_rate_hz", "surfaces.rudder"]);
+        assert_eq!(
+            fields,
+            ["duration", "control_rate_hz", "sensor_range.pitch"]
+        );
         assert!(Scenario::by_name("nope").is_err());
     }
 }

@@ -5,7 +5,7 @@ use std::io::{self, Write};
 
 use nalgebra::Vector3;
 
-use skyhold_control::StepOutput;
+use skyhold_control::{StepOutput, SurfaceLimits};
 
 /// Everything at one controller step `t` (the values the controller saw and
 /// answered, and the truth behind them). SI units: rad, rad/s, rad/s^2.
@@ -48,6 +48,8 @@ pub struct Trace {
     /// `composite`, `backstepping`, `cascade` (or any label).
     pub controller: String,
     pub seed: u64,
+    /// The plant's surface limits.
+    pub limits: SurfaceLimits,
     pub samples: Vec<Sample>,
 }
 

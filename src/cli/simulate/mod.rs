@@ -12,8 +12,8 @@ use std::path::{Path, PathBuf};
 use indicatif::{ProgressBar, ProgressStyle};
 use serde_json::json;
 
-use skyhold_control::{Axes, ControllerConfig, ControllerKind, preset};
-use skyhold_sim::{self as sim, Airframe, Scenario, Summary};
+use skyhold_control::{Axes, ControllerConfig, ControllerKind, YawMode, preset};
+use skyhold_sim::{self as sim, Airframe, AirframeFile, Scenario, Summary, SurfaceValues};
 
 use super::CliResult;
 
@@ -70,9 +70,20 @@ pub struct SimulateArgs {
     /// Number of seeds to fly; the report is the worst case over them.
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..))]
     pub seeds: u64,
-    /// Airframe TOML file (default: the embedded Aerosonde, airframes/aerosonde.toml).
+    /// Airframe TOML file of the plant (default: the embedded Aerosonde,
+    /// airframes/aerosonde.toml).
     #[arg(long)]
     pub airframe: Option<PathBuf>,
+    /// Airframe TOML file the controllers are told (their model: surface
+    /// limits, trim airspeed, nominal G, the gains derived for them).
+    /// Default: the plant's own, so a mismatch is only ever on purpose.
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+    /// Yaw mode of the scenario and of every controller: `track` holds the
+    /// path and steps the yaw reference; `coordinated` turns the path with
+    /// the bank and the yaw reference with the commanded bank.
+    #[arg(long, default_value = "track", value_parser = yaw_mode)]
+    pub yaw_mode: YawMode,
     /// Simulated time, s (default: the scenario's, 20 s for `paper`).
     #[arg(long)]
     pub duration: Option<f64>,
@@ -90,6 +101,10 @@ pub struct SimulateArgs {
     pub no_plots: bool,
 }
 
+fn yaw_mode(text: &str) -> Result<YawMode, String> {
+    text.parse()
+}
+
 /// The scenario the flags describe.
 pub fn scenario_from(args: &SimulateArgs) -> skyhold_control::Result<Scenario> {
     let mut s = Scenario::by_name(&args.scenario)?;
@@ -99,6 +114,7 @@ pub fn scenario_from(args: &SimulateArgs) -> skyhold_control::Result<Scenario> {
     s.gust.enabled &= !args.no_gust;
     s.harmonic.enabled &= !args.no_harmonic;
     s.noise.enabled &= !args.no_noise;
+    s.yaw_mode = args.yaw_mode;
     if let Some(d) = args.duration {
         s.duration = d;
     }
@@ -113,12 +129,13 @@ pub fn scenario_from(args: &SimulateArgs) -> skyhold_control::Result<Scenario> {
     }
 }
 
-/// The configuration flown for `kind`: its preset, told the plant's surface
-/// limits and sensor range.
+/// The configuration flown for `kind`: its preset, told the controllers'
+/// model of the vehicle, the scenario's control rate, yaw mode and sensor range.
 pub fn config_for(
     kind: ControllerKind,
     composite_preset: &str,
     scenario: &Scenario,
+    model: &Airframe,
 ) -> skyhold_control::Result<ControllerConfig> {
     let name = if kind == ControllerKind::Composite {
         composite_preset
@@ -126,21 +143,29 @@ pub fn config_for(
         "default"
     };
     let mut config = preset(kind, name)?;
-    sim::configure_for(scenario, &mut config);
+    sim::configure_for(scenario, model, &mut config).map_err(|e| e.prefixed(kind.name()))?;
     Ok(config)
+}
+
+fn load(path: Option<&PathBuf>) -> skyhold_control::Result<Airframe> {
+    match path {
+        Some(path) => Airframe::from_file(path),
+        None => Ok(Airframe::aerosonde()),
+    }
 }
 
 pub fn run(args: SimulateArgs) -> CliResult {
     let scenario = scenario_from(&args)?;
-    let airframe = match &args.airframe {
-        Some(path) => Airframe::from_file(path)?,
-        None => Airframe::aerosonde(),
+    let airframe = load(args.airframe.as_ref())?;
+    let model = match &args.model {
+        Some(_) => load(args.model.as_ref())?,
+        None => airframe.clone(),
     };
     let configs = args
         .controller
         .0
         .iter()
-        .map(|&k| config_for(k, &args.preset, &scenario))
+        .map(|&k| config_for(k, &args.preset, &scenario, &model))
         .collect::<skyhold_control::Result<Vec<_>>>()?;
     let seeds: Vec<u64> = (0..args.seeds).map(|i| args.seed.wrapping_add(i)).collect();
 
@@ -190,6 +215,7 @@ pub fn run(args: SimulateArgs) -> CliResult {
         "command": std::env::args().collect::<Vec<_>>().join(" "),
         "scenario": scenario,
         "airframe": airframe,
+        "model": model,
         "composite_preset": args.preset,
         "seeds": seeds,
         "controllers": controllers,
@@ -210,7 +236,7 @@ pub fn run(args: SimulateArgs) -> CliResult {
         notes.extend(figures.notes);
     }
 
-    print_table(&scenario, &airframe, &seeds, &worst);
+    print_table(&scenario, &airframe, &model, &seeds, &worst);
     println!();
     for path in written {
         println!("wrote {}", path.display());
@@ -248,7 +274,20 @@ fn settle(s: &Summary) -> String {
         .join("/")
 }
 
-fn print_table(scenario: &Scenario, airframe: &Airframe, seeds: &[u64], rows: &[Summary]) {
+fn surfaces(v: &SurfaceValues, digits: usize) -> String {
+    format!(
+        "{:.*}/{:.*}/{:.*}",
+        digits, v.aileron, digits, v.elevator, digits, v.rudder
+    )
+}
+
+fn print_table(
+    scenario: &Scenario,
+    airframe: &Airframe,
+    model: &Airframe,
+    seeds: &[u64],
+    rows: &[Summary],
+) {
     let seeds_text = match seeds {
         [one] => format!("seed {one}"),
         many => format!(
@@ -258,8 +297,14 @@ fn print_table(scenario: &Scenario, airframe: &Airframe, seeds: &[u64], rows: &[
             many[many.len() - 1]
         ),
     };
+    let told = if model == airframe {
+        String::new()
+    } else {
+        format!(" (controllers told {})", model.name)
+    };
+    let yaw = scenario.yaw_mode;
     println!(
-        "scenario {} on {} ({} s, gyro {}, fault {}, clip {}, gust {}, noise {}), {seeds_text}",
+        "scenario {} on {}{told} ({} s, yaw {yaw}, gyro {}, fault {}, clip {}, gust {}, noise {}), {seeds_text}",
         scenario.name,
         airframe.name,
         scenario.duration,
@@ -273,11 +318,14 @@ fn print_table(scenario: &Scenario, airframe: &Airframe, seeds: &[u64], rows: &[
         "errors in deg as roll/pitch/yaw; d2 settle: s after each gust edge (worst axis, - = no estimate);"
     );
     println!(
-        "sat% of steps saturated; within: surfaces within limits; f.obs: fault observable; lost: lost control"
+        "sat% of steps saturated; within: surfaces within limits; f.obs: fault observable; lost: lost control;"
+    );
+    println!(
+        "rev/s: command reversals per second, aileron/elevator/rudder; |du/dt| deg/s; chat: more than 5 reversals/s"
     );
     println!();
     println!(
-        "{:<13} {:>17} {:>17} {:>17} {:>17} {:>11} {:>6} {:>7} {:>5} {:>5}",
+        "{:<13} {:>17} {:>17} {:>17} {:>17} {:>11} {:>6} {:>7} {:>5} {:>5} {:>15} {:>15} {:>5}",
         "controller",
         "max err t>=5s",
         "rms err",
@@ -287,11 +335,14 @@ fn print_table(scenario: &Scenario, airframe: &Airframe, seeds: &[u64], rows: &[
         "sat%",
         "within",
         "f.obs",
-        "lost"
+        "lost",
+        "rev/s",
+        "|du/dt|",
+        "chat"
     );
     for s in rows {
         println!(
-            "{:<13} {:>17} {:>17} {:>17} {:>17} {:>11} {:>6.1} {:>7} {:>5} {:>5}",
+            "{:<13} {:>17} {:>17} {:>17} {:>17} {:>11} {:>6.1} {:>7} {:>5} {:>5} {:>15} {:>15} {:>5}",
             s.controller,
             triple(&s.max_abs_tracking_error_deg_after_5s),
             triple(&s.rms_tracking_error_deg),
@@ -302,7 +353,28 @@ fn print_table(scenario: &Scenario, airframe: &Airframe, seeds: &[u64], rows: &[
             yes(s.surfaces_within_limits),
             yes(s.fault_observable),
             yes(s.lost_control),
+            surfaces(&s.command_reversals_per_s, 1),
+            surfaces(&s.surface_rate_deg_s, 0),
+            yes(s.chattering),
         );
+    }
+    if let Some(s) = rows.first()
+        && !s.reference_feasible
+    {
+        println!(
+            "the reference is outside what the surfaces can do: it needs {} of the aileron/elevator/rudder limits",
+            surfaces(&s.required_surface_share, 2)
+        );
+    }
+    for s in rows {
+        if let (Some(a), Some(b)) = (s.effectiveness_error_start, s.effectiveness_error_end)
+            && model != airframe
+        {
+            println!(
+                "{}: effectiveness model error |D^-1 (G_hat - G)| {a:.2} at the start, {b:.2} at the end",
+                s.controller
+            );
+        }
     }
     for s in rows.iter().filter(|s| s.lost_control) {
         println!(

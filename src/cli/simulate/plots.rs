@@ -523,11 +523,11 @@ fn surfaces_figure(
     traces: &[&Trace],
 ) -> io::Result<Option<PathBuf>> {
     let d = scenario.duration;
-    let limits = [
-        scenario.surfaces.aileron,
-        scenario.surfaces.elevator,
-        scenario.surfaces.rudder,
-    ];
+    let l = traces.first().map_or_else(
+        || skyhold_control::AirframeModel::aerosonde().surfaces,
+        |t| t.limits,
+    );
+    let limits = [l.aileron, l.elevator, l.rudder];
     let surfaces: Vec<Panel> = (0..3)
         .map(|i| {
             let mut lines: Vec<Line> = traces

@@ -9,15 +9,16 @@ controller sees is produced here, on the client side, from the plant's truth.
 """
 
 from .loop import ENVELOPE_DEG, MAX_TRACKING_ERROR_DEG, Trace, fly, lost, run, server_address
-from .plant import Autothrottle, Plant, Truth, session_config
+from .chatter import CHATTER_REVERSALS_PER_S, chatter, reversals
+from .plant import Autothrottle, Plant, Truth, measure_noise, session_config
 from .report import metrics, plot, table, write_json
 from .scenario import (AXES, GRAVITY, KINDS, SURFACES, Reference, Scenario, add_scenario_arguments,
                        parse_sequence, parse_triple, scenario_from_args, smooth_steps, wrap)
 from .surfaces import CONVENTION, SurfaceAxis, SurfaceMap, assign_signs, probed_axis
 
 __all__ = [
-    "AXES", "Autothrottle", "CONVENTION", "ENVELOPE_DEG", "GRAVITY", "KINDS", "MAX_TRACKING_ERROR_DEG", "Plant",
+    "AXES", "Autothrottle", "CHATTER_REVERSALS_PER_S", "CONVENTION", "ENVELOPE_DEG", "GRAVITY", "KINDS", "MAX_TRACKING_ERROR_DEG", "Plant",
     "Reference", "SURFACES", "Scenario", "SurfaceAxis", "SurfaceMap", "Trace", "Truth", "add_scenario_arguments",
-    "assign_signs", "fly", "lost", "metrics", "parse_sequence", "parse_triple", "plot", "probed_axis", "run",
+    "assign_signs", "chatter", "fly", "lost", "measure_noise", "metrics", "parse_sequence", "parse_triple", "plot", "probed_axis", "reversals", "run",
     "scenario_from_args", "server_address", "session_config", "smooth_steps", "table", "wrap", "write_json",
 ]

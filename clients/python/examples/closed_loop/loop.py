@@ -76,12 +76,13 @@ def fly(client, kind: str, make_plant: Callable[[], Plant], scenario: Scenario, 
     trace = Trace(kind=kind, limits=plant.surfaces.limits)
     dt = scenario.dt
     start = time.perf_counter()
-    with client.create_session(kind=kind, preset=preset, config=config) as session, session.stream() as stream:
+    airframe = getattr(plant, "airframe_model", None)  # the vehicle's model, where the plant has one
+    with client.create_session(kind=kind, preset=preset, config=config, airframe=airframe) as session, \
+            session.stream() as stream:
         for k in range(scenario.steps):
             t = k * dt
             truth = plant.truth()
             ref, ref_rates = reference.at(t)
-            reference.advance(ref, ref_rates, truth.airspeed, dt)
             y = scenario.measure(t, truth.attitude)
             why = lost(truth, ref, (truth.attitude, truth.rates, np.array([truth.airspeed])))
             if why:
@@ -98,7 +99,7 @@ def fly(client, kind: str, make_plant: Callable[[], Plant], scenario: Scenario, 
             trace.truth.append(truth.attitude.copy())
             trace.rates.append(truth.rates.copy())
             trace.airspeed.append(truth.airspeed)
-            trace.reference.append(ref.copy())
+            trace.reference.append(np.asarray(result.reference, dtype=float))
             trace.measured.append(y)
             trace.fault.append(scenario.fault(t))
             trace.estimate.append(np.asarray(result.attitude, dtype=float))

@@ -5,7 +5,7 @@ server."""
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Callable, Protocol
 
 import numpy as np
 
@@ -59,14 +59,51 @@ def _matrix(g: np.ndarray) -> dict:
     return {row: {s: float(g[i, j]) for j, s in enumerate(SURFACES)} for i, row in enumerate(("p", "q", "r"))}
 
 
+YAW_MODES = {"coordinated": "YAW_MODE_COORDINATED", "track": "YAW_MODE_TRACK"}
+# The gyro noise the server's default bandwidths are derived for, rad/s.
+DEFAULT_GYRO_NOISE = 0.002
+# The measured turbulence spread counts as this much gyro noise (turbulence is
+# redder than white sensor noise: the same spread turns the surfaces more).
+RATE_NOISE_FACTOR = 2.0
+
+
+def measure_noise(make_plant: Callable[[], "Plant"], dt: float, seconds: float = 3.0) -> tuple[float, float]:
+    """What the sensors show beyond the aircraft's own smooth motion, in
+    trimmed flight with the surfaces held, as white-noise standard
+    deviations (the largest axis): the attitude's (rad, from its second
+    differences, var 6 sigma^2 for white noise) and the body rates' (rad/s,
+    from their steps, var 2 sigma^2). The loops' sensors are exact, so the
+    first is about 0; turbulence makes the second. The composite is told
+    them as its sensor noise, so that its surfaces do not chase the
+    turbulence (see docs/closed_loops.md)."""
+    plant = make_plant()
+    attitude, rates = [], []
+    for k in range(int(round(seconds / dt))):
+        truth = plant.truth()
+        attitude.append(truth.attitude.copy())
+        rates.append(truth.rates.copy())
+        plant.advance(np.zeros(3), dt, k * dt)
+    attitude = np.unwrap(np.asarray(attitude), axis=0)
+    second = np.diff(attitude, n=2, axis=0)
+    steps = np.diff(np.asarray(rates), axis=0)
+    return (float(np.max(np.std(second, axis=0)) / np.sqrt(6.0)),
+            float(np.max(np.std(steps, axis=0)) / np.sqrt(2.0)))
+
+
 def session_config(kind: str, plant: Plant, scenario: Scenario) -> dict:
     """Overrides of the preset that describe this airframe: its surface
     limits (from the probe), its control effectiveness at trim (from the
-    identification) and trim airspeed, and the sensor range of the scenario.
-    Gains stay the preset's."""
-    config: dict = {"surfaces": _surface_limits(plant.surfaces), "trim_airspeed": plant.trim_airspeed}
+    identification) and trim airspeed, the control period and yaw mode, and
+    the sensor range of the scenario. The server derives the gains again for
+    them (the composite's from its bandwidths)."""
+    config: dict = {"surfaces": _surface_limits(plant.surfaces), "trim_airspeed": plant.trim_airspeed,
+                    "control_period": scenario.dt, "yaw_mode": YAW_MODES[scenario.yaw_mode]}
     if kind == "composite":
         config.pop("trim_airspeed")
+        noise = getattr(plant, "noise", None)
+        if noise is not None:
+            config["bandwidths"] = {"attitude_noise": noise[0], "gyro_noise": max(noise[1] * RATE_NOISE_FACTOR,
+                                                                                  DEFAULT_GYRO_NOISE)}
         config["effectiveness"] = {"nominal": _matrix(plant.effectiveness), "trim_airspeed": plant.trim_airspeed}
         ranges = scenario.clip_ranges()
         unbounded = {"unbounded": True}

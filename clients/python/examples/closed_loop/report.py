@@ -7,6 +7,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from .chatter import chatter
 from .scenario import AXES, SURFACES, Scenario, wrap
 
 if TYPE_CHECKING:
@@ -18,12 +19,15 @@ def _axes(v) -> dict:
 
 
 def metrics(trace: Trace, scenario: Scenario) -> dict:
-    """Tracking error is truth minus reference (what the aircraft did, not
-    what the controller believes), over the whole run."""
+    """Tracking error is truth minus the reference the controller tracked
+    (what the aircraft did, not what the controller believes), over the whole
+    run; the chatter metrics are `chatter.chatter`'s."""
     if not trace.t:
         nan = {a: float("nan") for a in AXES}
         return {"rms_tracking_error_deg": nan, "max_abs_tracking_error_deg": nan, "saturated_fraction": 1.0,
-                "lost_control": True, "lost_reason": trace.lost_reason, "steps": 0}
+                "lost_control": True, "lost_reason": trace.lost_reason, "steps": 0, "chattering": False,
+                "surface_rate_deg_s": dict.fromkeys(SURFACES, 0.0),
+                "command_reversals_per_s": dict.fromkeys(SURFACES, 0.0)}
     err = np.degrees(wrap(trace.arrays("truth") - trace.arrays("reference")))
     rms = np.sqrt(np.mean(err**2, axis=0))
     mx = np.max(np.abs(err), axis=0)
@@ -43,9 +47,7 @@ def metrics(trace: Trace, scenario: Scenario) -> dict:
         "commands_within_limits": bool(within),
         "max_abs_attitude_deg": _axes(np.max(np.abs(np.degrees(trace.arrays("truth"))), axis=0)),
         "airspeed_range_mps": [float(np.min(trace.airspeed)), float(np.max(trace.airspeed))],
-        # mean |du/dt| per surface: how hard the actuators work (chatter shows here)
-        "surface_activity_deg_s": dict(zip(SURFACES, (np.degrees(np.mean(np.abs(np.diff(commands, axis=0)), axis=0))
-                                                      / scenario.dt).tolist() if n > 1 else [0.0] * 3)),
+        **chatter(commands, trace.limits, scenario.dt, n * scenario.dt),
         "steps": n,
         "steps_per_second": n / trace.wall_s if trace.wall_s > 0 else float("nan"),
         "rpc_seconds": trace.rpc_s,
@@ -54,21 +56,28 @@ def metrics(trace: Trace, scenario: Scenario) -> dict:
     }
 
 
+def _per_surface(values: dict, digits: int) -> str:
+    return "/".join(f"{values.get(s, float('nan')):.{digits}f}" for s in SURFACES)
+
+
 def table(results: dict) -> str:
     head = (f"{'controller':<13} {'RMS roll':>8} {'pitch':>6} {'yaw':>6}  {'max roll':>8} {'pitch':>6} {'yaw':>6}"
-            f"  {'sat %':>6}  {'lost':>4}  {'|du/dt|':>7}  {'steps/s':>7} {'rpc s':>6} {'sim s':>6}")
+            f"  {'sat %':>6}  {'lost':>4}  {'rev/s a/e/r':>15} {'|du/dt| a/e/r':>15} {'chat':>4}"
+            f"  {'steps/s':>7} {'rpc s':>6} {'sim s':>6}")
     lines = [head, "-" * len(head)]
     for kind, m in results.items():
         r, x = m["rms_tracking_error_deg"], m["max_abs_tracking_error_deg"]
         lines.append(
             f"{kind:<13} {r['roll']:8.2f} {r['pitch']:6.2f} {r['yaw']:6.2f}  {x['roll']:8.2f} {x['pitch']:6.2f} "
             f"{x['yaw']:6.2f}  {100 * m['saturated_fraction']:6.1f}  {'yes' if m['lost_control'] else 'no':>4}  "
-            f"{sum(m.get('surface_activity_deg_s', {}).values()):7.0f}  "
+            f"{_per_surface(m['command_reversals_per_s'], 1):>15} {_per_surface(m['surface_rate_deg_s'], 0):>15} "
+            f"{'yes' if m['chattering'] else 'no':>4}  "
             f"{m.get('steps_per_second', float('nan')):7.0f} {m.get('rpc_seconds', float('nan')):6.2f} "
             f"{m.get('simulator_seconds', float('nan')):6.2f}"
         )
-    lines.append("tracking error = truth - reference, deg, whole run; sat % = steps with any surface saturated;\n"
-                 "|du/dt| = mean surface rate summed over the three surfaces, deg/s")
+    lines.append("tracking error = truth - the reference tracked, deg, whole run; sat % = steps with any surface\n"
+                 "saturated; rev/s = command reversals per second (steps > 0.1% of travel changing sign);\n"
+                 "|du/dt| = mean surface rate, deg/s; chat = more than 5 reversals/s on a surface")
     for kind, m in results.items():
         if m.get("lost_reason"):
             lines.append(f"{kind}: lost control at {m['lost_reason']}")

@@ -79,7 +79,7 @@ class Scenario:
     pitch_steps: list = field(default_factory=list)
     yaw_steps: list = field(default_factory=list)
     step_width: float = 2.0
-    yaw_mode: str = "coordinated"
+    yaw_mode: str = "coordinated"  # the server's yaw mode: "coordinated" or "track"
     autothrottle: bool = True
 
     @property
@@ -132,15 +132,15 @@ class Scenario:
 
 
 class Reference:
-    """Attitude reference and its rates: trim attitude plus the smoothed step
-    sequences. In `coordinated` mode the yaw reference also integrates the
-    turn rate of a coordinated turn at the commanded bank, g tan(phi_d) / V,
-    with the current airspeed, so that a bank command is flyable."""
+    """Attitude reference and its rates sent to the controller: trim attitude
+    plus the smoothed step sequences. In the `coordinated` yaw mode the
+    server adds the turn of the commanded bank, g tan(phi_d) / V, to yaw (and
+    answers the reference it tracked in `StepResult.reference`), so that a
+    bank command is flyable without a sideslip."""
 
     def __init__(self, scenario: Scenario, trim_attitude: np.ndarray):
         self.scenario = scenario
         self.trim = np.asarray(trim_attitude, dtype=float)
-        self.turn = 0.0
 
     def at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         sc = self.scenario
@@ -149,15 +149,8 @@ class Reference:
             v, r = smooth_steps(t, steps, sc.step_width)
             values[i], rates[i] = math.radians(v), math.radians(r)
         reference = self.trim + values
-        reference[2] = float(wrap(reference[2] + self.turn))
+        reference[2] = float(wrap(reference[2]))
         return reference, rates
-
-    def advance(self, reference: np.ndarray, rates: np.ndarray, airspeed: float, dt: float) -> None:
-        """Integrates the coordinated-turn heading rate over one step."""
-        if self.scenario.yaw_mode == "coordinated":
-            turn_rate = GRAVITY * math.tan(reference[0]) / max(airspeed, 1.0)
-            rates[2] += turn_rate
-            self.turn += turn_rate * dt
 
 
 def add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
@@ -179,9 +172,9 @@ def add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
     for axis in AXES:
         g.add_argument(f"--{axis}-seq", type=parse_sequence, default=None, metavar="T:DEG,...",
                        help=f"{axis} command sequence relative to trim, e.g. 2:20,15:-20,25:0")
-    g.add_argument("--yaw-mode", choices=("coordinated", "hold"), default="coordinated",
-                   help="coordinated: the yaw reference follows the turn of the commanded bank (default); "
-                        "hold: the yaw reference is the trim heading plus the yaw commands")
+    g.add_argument("--yaw-mode", choices=("coordinated", "track"), default="coordinated",
+                   help="the server's yaw mode. coordinated: the yaw reference follows the turn of the commanded "
+                        "bank (default); track: the yaw reference is the trim heading plus the yaw commands")
     g.add_argument("--fixed-throttle", dest="autothrottle", action="store_false",
                    help="hold the trim throttle (default: a PI autothrottle holds the trim airspeed where the "
                         "model has an engine, as an autopilot's outer loop would)")

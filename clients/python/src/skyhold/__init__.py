@@ -14,6 +14,7 @@ of the contract are in `skyhold.v1`.
 """
 
 from skyhold.aio import AsyncBatchStream, AsyncClient, AsyncSession, AsyncSessionStream, AsyncStepStream
+from skyhold.airframe import airframe_message, load_airframe
 from skyhold.client import Client, Session
 from skyhold.errors import (
     AlreadyExists,
@@ -68,7 +69,9 @@ __all__ = [
     "StepStream",
     "Unauthenticated",
     "Unavailable",
+    "airframe_message",
     "attitude_deg",
     "deg",
+    "load_airframe",
     "rad",
 ]

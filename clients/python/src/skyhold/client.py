@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import threading
+import weakref
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from types import TracebackType
 from typing import TypeVar
@@ -11,8 +12,9 @@ import grpc
 
 from skyhold import convert
 from skyhold.channel import TlsLike, metadata, sync_channel
-from skyhold.convert import ConfigLike, Vector
+from skyhold.convert import AirframeLike, ConfigLike, Vector
 from skyhold.errors import AlreadyExists, NotFound, SkyholdError, from_rpc_error
+from skyhold.replay import ReplayLog, is_behind
 from skyhold.result import BatchResult, SessionInfo, StepResult, batch_results
 from skyhold.retry import NO_RETRY, RetryPolicy, call_with_retry, created_by_lost_attempt
 from skyhold.stream import BatchStream, SessionStream, StepStream
@@ -58,6 +60,9 @@ class Client:
         self._owns_channel = channel is None
         self.channel = channel if channel is not None else sync_channel(address, tls, options)
         self.stub = pb_grpc.ControlServiceStub(self.channel)
+        # The sessions this client steps, so that every answer (unary, batch
+        # or stream) can tell its session how far it is durable.
+        self._sessions: weakref.WeakValueDictionary[str, Session] = weakref.WeakValueDictionary()
 
     def close(self) -> None:
         if self._owns_channel:
@@ -97,15 +102,19 @@ class Client:
         preset: str = "default",
         session_id: str | None = None,
         config: ConfigLike = None,
+        airframe: AirframeLike = None,
     ) -> Session:
         """Creates a session; use it as a context manager to delete it on exit.
 
-        `config` overrides the preset: a nested dict of proto field names
+        `airframe` describes the vehicle (`skyhold.load_airframe("my.toml")`):
+        the preset takes its surface limits, trim airspeed and control
+        effectiveness, and its gains are derived for it. `config` overrides
+        the preset: a nested dict of proto field names
         (`{"tracking": {"ke1": {"roll": 5.0}}}`) or a proto message. Only a
         create with a `session_id` is retried (a server-chosen id could
         create two sessions).
         """
-        request = convert.create_session_request(kind, preset, session_id, config)
+        request = convert.create_session_request(kind, preset, session_id, config, airframe)
         retried: list[SkyholdError] = []
         try:
             response = self._unary(
@@ -166,7 +175,14 @@ class Client:
 
     def send_step(self, request: pb.StepRequest) -> StepResult:
         """Sends one prepared `StepRequest` (retried with its sequence number)."""
-        return StepResult.from_proto(self._unary(self.stub.Step, request))
+        result = StepResult.from_proto(self._unary(self.stub.Step, request))
+        self._settle(result.raw)
+        return result
+
+    def _settle(self, response: pb.StepResponse) -> None:
+        session = self._sessions.get(response.session_id)
+        if session is not None:
+            session._settle(response)
 
     def step_batch(self, requests: Iterable[pb.StepRequest], *, return_errors: bool = False) -> list[BatchResult]:
         """Steps many sessions in one message; requests come from `Session.request`.
@@ -177,6 +193,9 @@ class Client:
         """
         request = pb.StepBatchRequest(steps=list(requests))
         response = self._unary(self.stub.StepBatch, request)
+        for item in response.results:
+            if item.WhichOneof("result") == "step":
+                self._settle(item.step)
         return batch_results(response, len(request.steps), return_errors)
 
     def stream(self, *, step_timeout: float | None = None, stream_timeout: float = 3600.0) -> StepStream:
@@ -190,7 +209,17 @@ class Client:
 
 class Session:
     """One controller session on the server. Use it as a context manager to
-    delete it on exit. Sequence numbers are assigned here, one per request."""
+    delete it on exit. Sequence numbers are assigned here, one per request.
+
+    Nothing is lost across a server restart or failover: each request
+    carries the last sequence the server accepted (`previous_sequence`), and
+    the session keeps every request sent after the last one the server says
+    is durable (`durable_sequence`). A server that comes back behind refuses
+    the next step (FAILED_PRECONDITION on `previous_sequence`); `step` and
+    the streams then re-send the kept requests after the server's
+    `last_sequence` and go on, so the session's state arrives bit-identical.
+    A batch item refused that way is for the caller to follow with
+    `replay()` and a new request."""
 
     def __init__(self, client: Client, info: SessionInfo) -> None:
         self.client = client
@@ -199,6 +228,8 @@ class Session:
         self.kind = info.kind
         self._lock = threading.Lock()
         self._last_sequence = info.last_sequence
+        self._replay = ReplayLog(info.last_sequence)
+        client._sessions[self.session_id] = self
 
     def __repr__(self) -> str:
         return f"Session({self.session_id!r}, kind={self.kind!r})"
@@ -228,6 +259,38 @@ class Session:
             self._last_sequence = max(self._last_sequence, info.last_sequence)
         return info
 
+    def _sent(self, request: pb.StepRequest) -> None:
+        self._replay.sent(request)
+
+    def _settle(self, response: pb.StepResponse) -> None:
+        self._replay.settled(response)
+
+    @property
+    def unsettled(self) -> int:
+        """Requests kept for a replay: sent, and not yet durable on the server."""
+        return len(self._replay)
+
+    def replay(self, send: Callable[[pb.StepRequest], StepResult] | None = None) -> int:
+        """Re-sends the kept requests the server has not got (those after its
+        `last_sequence`), in order, each as a normal step; returns how many.
+        Raises `FailedPrecondition` when the server is behind what it had said
+        was durable (its state was lost: nothing can be replayed)."""
+        resend = self._replay.after(self.session_id, self.get().last_sequence)
+        for request in resend:
+            (send or self.client.send_step)(request)
+        return len(resend)
+
+    def _step_replaying(self, request: pb.StepRequest, send: Callable[[pb.StepRequest], StepResult]) -> StepResult:
+        """Sends `request`; if the server turns out behind, replays and sends it again."""
+        try:
+            return send(request)
+        except SkyholdError as error:
+            if not is_behind(error):
+                raise
+        self.replay(send)
+        request.previous_sequence = 0
+        return send(request)
+
     def get(self) -> SessionInfo:
         """Fetches the session's current description."""
         return self._follow(self.client.session_info(self.session_id))
@@ -235,7 +298,9 @@ class Session:
     def reset(self) -> SessionInfo:
         """Back to the initial state with the same configuration; sequence
         numbers keep increasing."""
-        return self._follow(self.client.reset_session(self.session_id))
+        info = self.client.reset_session(self.session_id)
+        self._replay.reset()
+        return self._follow(info)
 
     def delete(self) -> None:
         self.client.delete_session(self.session_id)
@@ -256,6 +321,7 @@ class Session:
         convert.fill_step_request(
             request, self.session_id, self.take_sequence(), dt, attitude, reference, gyro, airspeed, reference_rates
         )
+        self._sent(request)
         return request
 
     def take_sequence(self) -> int:
@@ -283,7 +349,7 @@ class Session:
         request = self.request(
             dt, attitude, reference, gyro=gyro, airspeed=airspeed, reference_rates=reference_rates
         )
-        return self.client.send_step(request)
+        return self._step_replaying(request, self.client.send_step)
 
     def stream(self, *, step_timeout: float | None = None, stream_timeout: float = 3600.0) -> SessionStream:
         """A lockstep bidirectional stream bound to this session; use it as a

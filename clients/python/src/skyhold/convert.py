@@ -177,17 +177,28 @@ def controller_config(kind: str, config: ConfigLike) -> config_pb2.ControllerCon
     return message
 
 
+AirframeLike = Mapping[str, Any] | config_pb2.AirframeModel | None
+
+
 def create_session_request(
-    kind: str, preset: str, session_id: str | None, config: ConfigLike
+    kind: str, preset: str, session_id: str | None, config: ConfigLike, airframe: AirframeLike = None
 ) -> control_service_pb2.CreateSessionRequest:
     """A `CreateSessionRequest`; without a `session_id` the server chooses one,
-    and `config` (as `controller_config` takes it) overrides the preset."""
+    `airframe` (an `AirframeModel`, or a dict in the airframe files' layout,
+    see `skyhold.airframe`) describes the vehicle to the preset, and `config`
+    (as `controller_config` takes it) overrides both."""
     request = control_service_pb2.CreateSessionRequest(
         session_id=session_id or "", kind=kind_value(kind), preset=preset or ""
     )
     message = controller_config(kind, config)
     if message is not None:
         request.config.CopyFrom(message)
+    if airframe is not None:
+        if not isinstance(airframe, config_pb2.AirframeModel):
+            from skyhold.airframe import airframe_message
+
+            airframe = airframe_message(airframe)
+        request.airframe.CopyFrom(airframe)
     return request
 
 

@@ -20,7 +20,10 @@ class StepResult:
     """One step's answer. Arrays are read-only float64, in SI units.
 
     `command`, `unsaturated_command` and `saturated` are ordered
-    (aileron, elevator, rudder); attitude-like arrays (roll, pitch, yaw);
+    (aileron, elevator, rudder); attitude-like arrays (roll, pitch, yaw),
+    among them `reference`, the reference the controller tracked (the one
+    sent, with the turn of the commanded bank added to yaw in the
+    coordinated yaw mode);
     rate-like arrays (p, q, r); `effectiveness` is G_hat with rows p, q, r
     and columns aileron, elevator, rudder. `raw` is the `StepResponse`; the
     other fields are read from it on first access, so leave it unmodified
@@ -43,6 +46,7 @@ class StepResult:
     effectiveness: np.ndarray
     fault_observable: bool
     tracking_error: np.ndarray
+    reference: np.ndarray
     compute_time_ns: int
     raw: control_service_pb2.StepResponse = field(repr=False)
 
@@ -122,17 +126,21 @@ _FIELDS: dict[str, Callable[[Any], Any]] = {
     "effectiveness": lambda r: _effectiveness(r.estimates.effectiveness),
     "fault_observable": lambda r: r.fault_observable,
     "tracking_error": lambda r: _angles(r.tracking_error),
+    "reference": lambda r: _angles(r.reference),
     "compute_time_ns": lambda r: r.compute_time_ns,
 }
 
 
 def same_response(a: control_service_pb2.StepResponse, b: control_service_pb2.StepResponse) -> bool:
-    """Bit-identical except `compute_time_ns` (the one field allowed to vary)."""
+    """Bit-identical except `compute_time_ns` and `durable_sequence` (not part
+    of the step: they may vary between identical runs)."""
     a2, b2 = control_service_pb2.StepResponse(), control_service_pb2.StepResponse()
     a2.CopyFrom(a)
     b2.CopyFrom(b)
     a2.compute_time_ns = 0
     b2.compute_time_ns = 0
+    a2.ClearField("durable_sequence")
+    b2.ClearField("durable_sequence")
     return a2.SerializeToString(deterministic=True) == b2.SerializeToString(deterministic=True)
 
 

@@ -130,7 +130,12 @@ class LocalServer:
     Args:
         binary: the executable (default: `$SKYHOLD_BIN`, else the repository's
             target/release/skyhold, built when missing).
-        args: extra arguments after `serve --addr 127.0.0.1:0`.
+        args: extra arguments after `serve --addr 127.0.0.1:PORT`.
+        state_dir: where the server keeps its sessions (`--state-dir`); the
+            default "" keeps them in memory, so that throwaway servers never
+            share a directory. Ignored when `args` name `--state-dir`.
+        port: the port to listen on (0: a free one); a server started again
+            on the same port is found by the clients it had.
         startup_timeout: seconds to wait for the listening line and SERVING.
         repo_root: where to look for the repository.
         env: environment of the server (default: this process's).
@@ -149,10 +154,15 @@ class LocalServer:
         env: dict[str, str] | None = None,
         build: bool = True,
         tls: TlsLike = None,
+        state_dir: os.PathLike[str] | str = "",
+        port: int = 0,
     ) -> None:
         self.binary = find_binary(binary, repo_root=repo_root, build=build)
         self.tls = tls
         self.args = list(args)
+        if "--state-dir" not in self.args:
+            self.args += ["--state-dir", str(state_dir)]
+        self.requested_port = port
         self.startup_timeout = startup_timeout
         self.env = env
         self.process: subprocess.Popen[str] | None = None
@@ -179,7 +189,7 @@ class LocalServer:
     def start(self) -> LocalServer:
         if self.process is not None:
             return self
-        command = [str(self.binary), "serve", "--addr", "127.0.0.1:0", *self.args]
+        command = [str(self.binary), "serve", "--addr", f"127.0.0.1:{self.requested_port}", *self.args]
         self.process = subprocess.Popen(
             command,
             stdin=subprocess.DEVNULL,
@@ -225,6 +235,17 @@ class LocalServer:
             self.stop()
             raise ServerError(f"{error}\nstderr tail:\n{self.log_tail()}") from None
         return self
+
+    def kill(self) -> int | None:
+        """SIGKILL, as a crash: nothing is flushed; returns the exit code.
+        `start()` runs the server again (on the same port and directory)."""
+        process, self.process = self.process, None
+        if process is None:
+            return None
+        process.kill()
+        process.wait()
+        self.address = None
+        return process.returncode
 
     def stop(self, timeout: float = 10.0) -> int | None:
         """Sends SIGTERM, waits up to `timeout` (then SIGKILL); returns the exit code."""

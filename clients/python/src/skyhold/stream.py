@@ -18,6 +18,7 @@ import grpc
 
 from skyhold.convert import Vector, fill_step_request
 from skyhold.errors import Cancelled, DeadlineExceeded, SkyholdError, Unavailable, from_rpc_error
+from skyhold.replay import is_behind
 from skyhold.result import BatchResult, StepResult, batch_results, stream_result
 from skyhold.retry import call_with_retry
 from skyhold.v1 import control_service_pb2 as pb
@@ -182,7 +183,22 @@ def _step(
     message = pb.StepStreamRequest()
     session_id, sequence = session.session_id, session.take_sequence()
     fill_step_request(message.step, session_id, sequence, dt, attitude, reference, gyro, airspeed, reference_rates)
-    return stream_result(session_id, sequence, lockstep.exchange(message))
+    session._sent(message.step)
+
+    def send(request: pb.StepRequest) -> StepResult:
+        answer = lockstep.exchange(pb.StepStreamRequest(step=request))
+        result = stream_result(request.session_id, request.sequence, answer)
+        session._settle(result.raw)
+        return result
+
+    try:
+        result = stream_result(session_id, sequence, lockstep.exchange(message))
+    except SkyholdError as error:
+        if not is_behind(error):
+            raise
+        return session._step_replaying(message.step, send)
+    session._settle(result.raw)
+    return result
 
 
 class StepStream:
@@ -205,7 +221,9 @@ class StepStream:
     def send(self, request: pb.StepRequest) -> StepResult:
         """Sends one prepared request (see `Session.request`) and waits for its answer."""
         response = self._lockstep.exchange(pb.StepStreamRequest(step=request))
-        return stream_result(request.session_id, request.sequence, response)
+        result = stream_result(request.session_id, request.sequence, response)
+        self._lockstep._client._settle(result.raw)
+        return result
 
     def step(
         self,
@@ -279,6 +297,9 @@ class BatchStream:
         """As `Client.step_batch`, over this stream."""
         batch = pb.StepBatchRequest(steps=list(requests))
         response = self._lockstep.exchange(pb.StepBatchStreamRequest(batch=batch))
+        for item in response.batch.results:
+            if item.WhichOneof("result") == "step":
+                self._lockstep._client._settle(item.step)
         return batch_results(response.batch, len(batch.steps), return_errors)
 
     def close(self) -> None:

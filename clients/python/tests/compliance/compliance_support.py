@@ -59,11 +59,13 @@ def request_for(session_id: str, sequence: int, step: dict) -> pb.StepRequest:
 
 def comparable(response: pb.StepResponse, *, keep_sequence: bool = True) -> bytes:
     """A response's bytes without the fields allowed to differ between twin
-    sessions (session id, compute time; the sequence too unless kept)."""
+    sessions (session id, compute time, how far the state store had
+    committed; the sequence too unless kept)."""
     copy = pb.StepResponse()
     copy.CopyFrom(response)
     copy.session_id = ""
     copy.compute_time_ns = 0
+    copy.ClearField("durable_sequence")
     if not keep_sequence:
         copy.sequence = 0
     return copy.SerializeToString(deterministic=True)

@@ -83,9 +83,10 @@ def test_an_override_changes_only_its_field(sessions, kind, override, path):
 
 def test_a_config_message_is_accepted_as_well_as_a_dict(sessions):
     message = config_pb2.CompositeConfig()
-    message.tracking.ke2.pitch = 9.5
+    # Within the gain rules (docs/controller.md, "Gains from bandwidths").
+    message.tracking.ke2.pitch = 30.0
     session = sessions("composite", config=message)
-    assert session.info.config["tracking"]["ke2"]["pitch"] == 9.5
+    assert session.info.config["tracking"]["ke2"]["pitch"] == 30.0
 
 
 def test_get_echoes_the_same_config(client, sessions):

@@ -93,3 +93,36 @@ def test_the_client_retry_reuses_the_sequence(client, sessions):
     first = client.send_step(request)
     retried = client.send_step(request)  # what a retry after a lost answer sends
     assert first == retried and session.get().step_count == 1
+
+
+def test_durable_sequence_never_runs_ahead_and_never_goes_back(client, sessions):
+    """A server with a state store says how far each session is committed:
+    never past the step answered, never lower than it said before (a server
+    in memory only leaves it unset)."""
+    session = sessions("composite")
+    durable = 0
+    for i, step in enumerate(scripted_inputs(20)):
+        answer = _step(client, request_for(session.session_id, i + 1, step))
+        if not answer.HasField("durable_sequence"):
+            continue
+        assert answer.durable_sequence <= answer.sequence
+        assert answer.durable_sequence >= durable
+        durable = answer.durable_sequence
+
+
+def test_a_session_behind_the_client_refuses_with_previous_sequence(client, sessions):
+    """`previous_sequence` past the session's last accepted sequence (what a
+    client sees after a restart that lost steps) is FAILED_PRECONDITION on
+    `previous_sequence`, and the session is left as it was."""
+    session = sessions("composite")
+    steps = scripted_inputs(3)
+    _step(client, request_for(session.session_id, 1, steps[0]))
+    ahead = request_for(session.session_id, 3, steps[2])
+    ahead.previous_sequence = 2
+    with pytest.raises(skyhold.FailedPrecondition) as caught:
+        _step(client, ahead)
+    assert "previous_sequence" in caught.value.fields
+    assert session.get().last_sequence == 1
+    following = request_for(session.session_id, 2, steps[1])
+    following.previous_sequence = 1
+    assert _step(client, following).step_index == 2

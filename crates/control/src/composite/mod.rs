@@ -3,25 +3,34 @@
 //! command-filtered backstepping and an adaptive full-matrix G_hat.
 //!
 //! Each step first propagates every estimate over the past `dt` with the
-//! command that acted over it (sat(u) of the previous step, zero-order hold;
-//! `propagate`), then computes the new command (certainty equivalence;
-//! `command`):
+//! command that acted over it (sat(u_f) of the previous step, zero-order
+//! hold; `propagate`), then computes the new command (certainty
+//! equivalence; `command`):
 //!
 //!     e1     = wrap(x1_hat - x1_d) - zeta1
-//!     alpha0 = g1^-1 [ -Ke1 e1 - A1 W1^T phi - d1_hat - C1 ytil + x1_d' - tau1 zeta1 ]
+//!     alpha0 = g1^-1 [ -Ke1 e1 - A1 W1^T phi - d1_hat - c C1 ytil + x1_d' - tau1 zeta1 ]
 //!     theta_a alpha' + alpha = alpha0
 //!     e2     = x2_hat - alpha - zeta2
-//!     u      = G_hat^-1 [ -Ke2 e2 - g1^T e1 - A2 W2^T phi - d2_hat - C2 ytil
-//!                         - L (w - x2_hat) + alpha' - tau2 zeta2 ]
+//!     u      = G_hat^-1 [ -Ke2 e2 - kappa g1^T e1 - A2 W2^T phi - d2_hat
+//!                         - c (C2 ytil + L (w - x2_hat)) + alpha' - tau2 zeta2 ]
+//!     u_f    = the critically damped output filter of u (bandwidth w_f per axis)
 //!
-//! which gives `e1' = -Ke1 e1 + g1 e2 + g1 (alpha - alpha0)` and
-//! `e2' = -Ke2 e2 - g1^T e1` on the observer model, with the saturation
-//! excess carried by zeta (see auxiliary.rs).
+//! with c = 1 in the paper's form (`tracking.cancel_injections`, the
+//! `paper` preset) and c = 0 in the derived presets: the observer's
+//! injections then act on the estimate only and do not reach the surfaces
+//! as high-gain noise. kappa (`tracking.cross_coupling`) is 1 in the
+//! paper's form. The applied command is sat(u_f); the auxiliary system
+//! absorbs sat(u_f) - u, so the filter's lag is anti-windup like a
+//! saturation. On the observer model this gives `e1' = -Ke1 e1 + g1 e2 +
+//! g1 (alpha - alpha0)` and `e2' = -Ke2 e2 - kappa g1^T e1`. Which gains make
+//! the discrete loop stable for a G error of 3 either way is the business
+//! of `tuning/` (docs/controller.md, "Gains from bandwidths").
 //!
 //! The parts, one per file: `state_observer` (x1_hat, x2_hat and the gated
 //! injection error ytil), `rbf` (W1, W2), `fault_observer` (s_hat),
 //! `disturbance_observer` (d1_hat, d2_hat), `auxiliary` (zeta1, zeta2),
-//! `effectiveness` (G_hat).
+//! `effectiveness` (G_hat, adapted by recursive least squares inside a set
+//! that keeps it invertible).
 
 mod auxiliary;
 mod disturbance_observer;
@@ -38,15 +47,17 @@ use self::disturbance_observer::DisturbanceObserver;
 use self::effectiveness::Effectiveness;
 use self::fault_observer::FaultObserver;
 use self::rbf::{Adaptation, RbfNetworks};
-use self::state_observer::{ObserverDrive, StateObserver, innovation};
+use self::state_observer::{CLIPPED_MARGIN, ObserverDrive, StateObserver, innovation};
 use crate::angles::{euler_kinematics, euler_kinematics_inverse, wrap_angle, wrap_vector};
-use crate::command_filter::{Differentiator, FirstOrderFilter};
-use crate::config::{CompositeConfig, KinematicsConfig, KinematicsMode, StateObserverConfig};
+use crate::command_filter::{Differentiator, FirstOrderFilter, OutputFilter};
+use crate::config::{CompositeConfig, KinematicsConfig, KinematicsMode};
 use crate::controller::Law;
 use crate::model::airspeed_scale;
 use crate::saturation::{in_range, saturate};
 use crate::step::{Estimates, StepInput, StepOutput};
+use crate::yaw_reference::YawReference;
 
+pub use self::effectiveness::admissible as effectiveness_admissible;
 pub(crate) use self::rbf::MAX_GRID;
 
 /// g1 and its inverse at the attitude estimate.
@@ -70,6 +81,7 @@ fn kinematics(cfg: &KinematicsConfig, x1: &Vector3<f64>) -> (Matrix3<f64>, Matri
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct CompositeState {
     initialised: bool,
+    initialised_command: bool,
     observer: StateObserver,
     networks: RbfNetworks,
     fault: FaultObserver,
@@ -79,18 +91,22 @@ pub struct CompositeState {
     alpha: FirstOrderFilter,
     reference: Differentiator,
     effectiveness: Effectiveness,
-    /// The previous step's command, its saturated value, e2 and NN outputs
-    /// (A-weighted): what acted over the interval now being propagated.
+    output: OutputFilter,
+    yaw: YawReference,
+    /// The reference rates at the last command and the norm of the
+    /// reference's angular acceleration then (the adaptation's excitation).
+    reference_rates: Vector3<f64>,
+    reference_acceleration: f64,
+    /// The previous step's command, its filtered and saturated value and
+    /// NN outputs (A-weighted): what acted over the interval now being propagated.
     u: Vector3<f64>,
     sat_u: Vector3<f64>,
-    e2: Vector3<f64>,
     nn1: Vector3<f64>,
     nn2: Vector3<f64>,
 }
 
 /// The estimates at the end of the propagation, as the command needs them.
 struct Propagated {
-    observer: StateObserverConfig,
     fault_observable: bool,
     ytil: Vector3<f64>,
     scale: f64,
@@ -102,6 +118,7 @@ impl Law for CompositeState {
     fn initial(cfg: &CompositeConfig) -> Self {
         Self {
             initialised: false,
+            initialised_command: false,
             observer: StateObserver::default(),
             networks: RbfNetworks::default(),
             fault: FaultObserver::default(),
@@ -110,16 +127,21 @@ impl Law for CompositeState {
             auxiliary: Auxiliary::default(),
             alpha: FirstOrderFilter::default(),
             reference: Differentiator::default(),
-            effectiveness: Effectiveness::new(&cfg.effectiveness),
+            effectiveness: Effectiveness::new(&cfg.effectiveness, cfg.control_period),
+            output: OutputFilter::default(),
+            yaw: YawReference::default(),
+            reference_rates: Vector3::zeros(),
+            reference_acceleration: 0.0,
             u: Vector3::zeros(),
             sat_u: Vector3::zeros(),
-            e2: Vector3::zeros(),
             nn1: Vector3::zeros(),
             nn2: Vector3::zeros(),
         }
     }
 
     fn advance(&mut self, cfg: &CompositeConfig, input: &StepInput) -> StepOutput {
+        // Without gyro rates the observer is the only rate source: its own gains.
+        let cfg = &cfg.effective(input.gyro.is_some());
         let propagated = self.propagate(cfg, input);
         self.command(cfg, input, &propagated)
     }
@@ -141,15 +163,12 @@ impl CompositeState {
             self.initialised = true;
         }
 
-        // Without a gyro the observer is the only rate source and needs its
-        // own, faster injection gains (see `StateObserverConfig::c1_no_gyro`).
-        let observer_cfg = cfg.observer.effective(gyro.is_some());
-
         let fault_observable = self.fault.update(&cfg.fault, &y, gyro, &gate, dt);
         let s_hat = self.fault.estimate;
         let x1_prev = self.observer.x1_hat;
         let x2_prev = self.observer.x2_hat;
-        let ytil = innovation(&cfg.sensor_range, &y, &s_hat, &x1_prev, gyro.is_none());
+        let margin = if gyro.is_some() { CLIPPED_MARGIN } else { 0.0 };
+        let ytil = innovation(&cfg.sensor_range, &y, &s_hat, &x1_prev, margin);
         let (g1_prev, _) = kinematics(&cfg.kinematics, &x1_prev);
         let g_prev = self.effectiveness.current(scale);
         let control = g_prev * self.sat_u;
@@ -165,7 +184,7 @@ impl CompositeState {
             ytil: &ytil,
             gyro,
         };
-        self.observer.update(&observer_cfg, &drive, dt);
+        self.observer.update(&cfg.observer, &drive, dt);
         let x1_hat = self.observer.x1_hat;
         let x2_hat = self.observer.x2_hat;
 
@@ -183,18 +202,18 @@ impl CompositeState {
                 .update(&cfg.disturbance.k1.vector(), &x1_meas, &m1, dt, true);
         }
         let m2 = control + self.nn2;
-        // Without a gyro the observer and this NDO form s^3 + C1 s^2 + C2 s + K2 C2
-        // per axis, stable only if K2 < C1 (Routh): the gain is capped at C1 / 2 then.
         let k2 = cfg.disturbance.k2.vector();
-        let k2 = if gyro.is_some() {
-            k2
-        } else {
-            k2.zip_map(&observer_cfg.c1.vector(), |k, c| k.min(0.5 * c))
-        };
         self.dynamic_do.update(&k2, &x2_hat, &m2, dt, false);
 
-        self.effectiveness
-            .adapt(&cfg.effectiveness, &self.e2, &self.sat_u, scale, dt);
+        self.effectiveness.adapt(
+            &cfg.effectiveness,
+            &self.sat_u,
+            gyro,
+            &x1_hat,
+            self.reference_acceleration,
+            scale,
+            dt,
+        );
         self.auxiliary
             .update(&cfg.auxiliary, &g1_prev, &g_prev, &self.u, &self.sat_u, dt);
 
@@ -215,7 +234,6 @@ impl CompositeState {
         self.nn2 = a2.component_mul(&w2_phi);
 
         Propagated {
-            observer: observer_cfg,
             fault_observable,
             ytil,
             scale,
@@ -229,9 +247,11 @@ impl CompositeState {
         let (x1_hat, x2_hat) = (self.observer.x1_hat, self.observer.x2_hat);
         let (nn1, nn2, ytil) = (self.nn1, self.nn2, p.ytil);
 
-        // Reference rates: given, or from the differentiator.
-        let reference = input.reference;
-        let ref_rate = match input.reference_rates {
+        // The reference of the session's yaw mode; its rates given, or from the differentiator.
+        let (reference, reference_rates) =
+            self.yaw
+                .apply(cfg.yaw_mode, input, cfg.effectiveness.trim_airspeed);
+        let ref_rate = match reference_rates {
             Some(rates) => {
                 self.reference.set(&reference, &rates);
                 rates
@@ -244,12 +264,26 @@ impl CompositeState {
             ),
         };
 
+        self.reference_acceleration = if self.initialised_command {
+            ((ref_rate - self.reference_rates) / dt).norm()
+        } else {
+            0.0
+        };
+        self.reference_rates = ref_rate;
+        self.initialised_command = true;
         let zeta1 = self.auxiliary.zeta1;
         let zeta2 = self.auxiliary.zeta2;
         let d1_hat = self.kinematic_do.estimate;
         let d2_hat = self.dynamic_do.estimate;
-        let c1 = p.observer.c1.vector();
-        let c2 = p.observer.c2.vector();
+        // The observer's injections, cancelled in the command only in the
+        // paper's certainty-equivalence form (`tracking.cancel_injections`).
+        let cancel = if cfg.tracking.cancel_injections {
+            1.0
+        } else {
+            0.0
+        };
+        let c1 = cfg.observer.c1.vector() * cancel;
+        let c2 = cfg.observer.c2.vector() * cancel;
         let tracking_error = wrap_vector(x1_hat - reference);
         let e1 = tracking_error - zeta1;
         let (g1, g1_inv) = kinematics(&cfg.kinematics, &x1_hat);
@@ -265,10 +299,14 @@ impl CompositeState {
             .update(&alpha0, cfg.tracking.filter_time_constant, dt);
         let e2 = x2_hat - alpha - zeta2;
         let gyro_term = gyro.map_or(Vector3::zeros(), |w| {
-            cfg.observer.gyro_gain.vector().component_mul(&(w - x2_hat))
+            cfg.observer.gyro_gain.vector().component_mul(&(w - x2_hat)) * cancel
         });
         let v = -cfg.tracking.ke2.vector().component_mul(&e2)
-            - g1.transpose() * e1
+            - cfg
+                .tracking
+                .cross_coupling
+                .vector()
+                .component_mul(&(g1.transpose() * e1))
             - nn2
             - d2_hat
             - c2.component_mul(&ytil)
@@ -280,11 +318,13 @@ impl CompositeState {
         let u = g_hat
             .try_inverse()
             .map_or(Vector3::repeat(f64::NAN), |inv| inv * v);
-        let (sat_u, saturated) = saturate(&cfg.surfaces, &u);
+        let applied = self
+            .output
+            .update(&u, &cfg.tracking.output_bandwidth.vector(), dt);
+        let (sat_u, saturated) = saturate(&cfg.surfaces, &applied);
 
         self.u = u;
         self.sat_u = sat_u;
-        self.e2 = e2;
 
         StepOutput {
             command: sat_u,
@@ -303,6 +343,7 @@ impl CompositeState {
             },
             fault_observable: p.fault_observable,
             tracking_error,
+            reference,
         }
     }
 }

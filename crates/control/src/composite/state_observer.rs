@@ -26,41 +26,37 @@ fn exact_gain(k: &Vector3<f64>, dt: f64) -> Vector3<f64> {
 /// The injection error `ytil = y - s_hat - x1_hat` (yaw wrapped). A clipped
 /// channel says only that the true value is beyond its bound: it corrects
 /// the estimate one-sidedly, when the estimate is on the wrong side of the
-/// bound, and not at all otherwise (the estimate is then predicted only).
+/// bound by more than `margin`, and not at all otherwise (the estimate is
+/// then predicted only).
 ///
-/// With a gyro the prediction is accurate while clipped and the frozen fault
-/// estimate would bias the bound, so a clipped channel is gated off entirely
-/// (`one_sided = false`); without one, prediction alone drifts and the
-/// one-sided bound is all there is.
+/// Without a gyro prediction alone drifts and the one-sided bound is all
+/// there is (`margin = 0`). With one the prediction is accurate while
+/// clipped, and the frozen fault estimate would bias a tight bound, so the
+/// bound only catches an estimate that is well inside the range while the
+/// truth is beyond it (`margin = CLIPPED_MARGIN`): one that lagged the
+/// aircraft past the bound would otherwise hold it there, unseen.
 pub(crate) fn innovation(
     range: &SensorRange,
     y: &Vector3<f64>,
     s_hat: &Vector3<f64>,
     x1_hat: &Vector3<f64>,
-    one_sided: bool,
+    margin: f64,
 ) -> Vector3<f64> {
     let ranges = [range.roll, range.pitch, range.yaw];
     Vector3::from_fn(|i, _| {
         let e = wrap_angle(y[i] - s_hat[i] - x1_hat[i]);
         match ranges[i] {
-            Some(r) if y[i] >= r.max => {
-                if one_sided {
-                    e.max(0.0)
-                } else {
-                    0.0
-                }
-            }
-            Some(r) if y[i] <= r.min => {
-                if one_sided {
-                    e.min(0.0)
-                } else {
-                    0.0
-                }
-            }
+            Some(r) if y[i] >= r.max => (e - margin).max(0.0),
+            Some(r) if y[i] <= r.min => (e + margin).min(0.0),
             _ => e,
         }
     })
 }
+
+/// How far inside a clipped bound a gyro-predicted estimate may be before
+/// the bound corrects it, rad (1 deg: above the error of a frozen fault
+/// estimate on the paper scenario's clipped roll channel, 0.9 deg).
+pub(crate) const CLIPPED_MARGIN: f64 = 1.0 * std::f64::consts::PI / 180.0;
 
 /// Model terms acting over one observer step.
 pub(crate) struct ObserverDrive<'a> {

@@ -48,6 +48,12 @@ const STEP_SECONDS: [f64; 12] = [
     250e-9, 500e-9, 1e-6, 2e-6, 4e-6, 8e-6, 16e-6, 32e-6, 64e-6, 128e-6, 1e-3, 10e-3,
 ];
 
+/// Upper bounds of the state store's commit time buckets, s: an fsync takes
+/// milliseconds; a commit of a large backlog or a slow disk, seconds.
+const COMMIT_SECONDS: [f64; 10] = [
+    1e-3, 2.5e-3, 5e-3, 10e-3, 25e-3, 50e-3, 0.1, 0.25, 1.0, 10.0,
+];
+
 /// The surfaces, in the order of a command's components.
 const SURFACES: [&str; 3] = ["aileron", "elevator", "rudder"];
 
@@ -70,13 +76,14 @@ impl Limit {
 }
 
 /// The reasons a step can be refused for (`rejection_reason`'s answers to a step).
-const REJECTION_REASONS: [&str; 7] = [
+const REJECTION_REASONS: [&str; 8] = [
     "invalid_argument",
     "session_not_found",
     "sequence",
     "non_finite_state",
     "permission_denied",
     "session_failed",
+    "behind",
     "internal",
 ];
 
@@ -106,6 +113,10 @@ fn rejection_reason(error: &Error) -> &'static str {
             precondition: Precondition::Failed,
             ..
         } => "session_failed",
+        Error::FailedPrecondition {
+            precondition: Precondition::Behind,
+            ..
+        } => "behind",
         Error::PermissionDenied(_) => "permission_denied",
         Error::Unauthenticated(_) => "unauthenticated",
         Error::Internal(_) => "internal",
@@ -137,6 +148,16 @@ pub struct Metrics {
     kinds: Vec<KindSeries>,
     sessions_removed: Family<Labels<2>, Counter>,
     steps_rejected: Family<Labels<1>, Counter>,
+    state: StateSeries,
+}
+
+/// The state store's writer (with `--state-dir`; zero in memory only).
+struct StateSeries {
+    commits: Counter,
+    changes: Counter,
+    failures: Counter,
+    commit_seconds: Histogram,
+    pending: Gauge,
 }
 
 impl Metrics {
@@ -315,6 +336,40 @@ impl Metrics {
             })
             .collect();
 
+        let state = StateSeries {
+            commits: Counter::default(),
+            changes: Counter::default(),
+            failures: Counter::default(),
+            commit_seconds: Histogram::new(COMMIT_SECONDS),
+            pending: Gauge::default(),
+        };
+        r.register(
+            "state_commits",
+            "Group commits of the state store (checkpoints and logged steps written and synced)",
+            state.commits.clone(),
+        );
+        r.register(
+            "state_changes_committed",
+            "Changes the state store committed (a checkpoint, a step, a removal each)",
+            state.changes.clone(),
+        );
+        r.register(
+            "state_commit_failures",
+            "Writes of the state store that failed (each is retried; nothing is dropped)",
+            state.failures.clone(),
+        );
+        r.register_with_unit(
+            "state_commit_duration",
+            "Time one group commit of the state store took, fsync included",
+            Unit::Seconds,
+            state.commit_seconds.clone(),
+        );
+        r.register(
+            "state_pending_changes",
+            "Changes handed to the state store and not yet committed, after its last commit",
+            state.pending.clone(),
+        );
+
         Self {
             registry: r,
             rpcs_started,
@@ -328,6 +383,7 @@ impl Metrics {
             kinds,
             sessions_removed,
             steps_rejected,
+            state,
         }
     }
 
@@ -431,6 +487,19 @@ impl StoreObserver for Metrics {
         }
     }
 
+    fn state_committed(&self, changes: usize, took: Duration, pending: u64) {
+        self.state.commits.inc();
+        self.state.changes.inc_by(changes as u64);
+        self.state.commit_seconds.observe(took.as_secs_f64());
+        self.state
+            .pending
+            .set(i64::try_from(pending).unwrap_or(i64::MAX));
+    }
+
+    fn state_commit_failed(&self) {
+        self.state.failures.inc();
+    }
+
     fn rejected(&self, error: &Error) {
         self.steps_rejected
             .get_or_create(&[("reason", rejection_reason(error))])
@@ -459,7 +528,7 @@ mod tests {
             .lines()
             .filter_map(|l| l.strip_prefix("# TYPE "))
             .collect();
-        assert_eq!(families.len(), 20, "{text}");
+        assert_eq!(families.len(), 25, "{text}");
         for family in families {
             let (name, kind) = family.split_once(' ').unwrap();
             assert!(name.starts_with("skyhold_"), "{family}");

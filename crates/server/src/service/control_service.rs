@@ -38,8 +38,19 @@ impl ControlService {
     }
 
     fn step_one(&self, caller: &Caller, req: &proto::StepRequest) -> Result<StepRecord, Error> {
-        self.store
-            .step(caller, &req.session_id, req.sequence, step_input(req))
+        self.store.step(
+            caller,
+            &req.session_id,
+            req.sequence,
+            req.previous_sequence,
+            step_input(req),
+        )
+    }
+
+    /// With `--sync-commit`, what an answer waits for: every step taken so
+    /// far committed.
+    fn sync_commit(&self) -> Option<impl Future<Output = ()> + Send + 'static + use<>> {
+        self.store.sync_commit().then(|| self.store.settle())
     }
 
     fn step_stream_item(
@@ -83,6 +94,7 @@ impl ControlService {
             .map(|req| BatchStep {
                 session_id: &req.session_id,
                 sequence: req.sequence,
+                previous_sequence: req.previous_sequence,
                 input: step_input(req),
             })
             .collect();
@@ -108,6 +120,25 @@ impl ControlService {
     }
 }
 
+/// An answer given once its step is committed says so.
+fn committed(response: &mut proto::StepResponse) {
+    response.durable_sequence = Some(
+        response
+            .durable_sequence
+            .unwrap_or(0)
+            .max(response.sequence),
+    );
+}
+
+/// Every step answer of a batch, once committed, says so.
+fn batch_committed(response: &mut proto::StepBatchResponse) {
+    for result in &mut response.results {
+        if let Some(step_batch_result::Result::Step(step)) = &mut result.result {
+            committed(step);
+        }
+    }
+}
+
 /// Where a stream comes from, for its log lines.
 fn peer_of<T>(request: &Request<T>) -> String {
     request
@@ -121,15 +152,16 @@ fn peer_of<T>(request: &Request<T>) -> String {
 /// be read (too large, undecodable) ends the stream with the status it
 /// deserves after every earlier request has been answered, and a warning
 /// names the peer and the stream.
-fn spawn_lockstep<Req, Resp>(
+fn spawn_lockstep<Req, Resp, Answer>(
     mut inbound: Streaming<Req>,
     span: tracing::Span,
     peer: String,
-    mut answer: impl FnMut(Req) -> Result<Resp, Status> + Send + 'static,
+    mut answer: impl FnMut(Req) -> Answer + Send + 'static,
 ) -> ReceiverStream<Result<Resp, Status>>
 where
     Req: Send + 'static,
     Resp: Send + 'static,
+    Answer: Future<Output = Result<Resp, Status>> + Send,
 {
     let (tx, rx) = mpsc::channel(STREAM_BUFFER);
     tokio::spawn(
@@ -138,7 +170,7 @@ where
             loop {
                 match inbound.message().await {
                     Ok(Some(req)) => {
-                        let answer = answer(req);
+                        let answer = answer(req).await;
                         let last = answer.is_err();
                         if tx.send(answer).await.is_err() || last {
                             break;
@@ -175,14 +207,22 @@ impl ControlServiceRpc for ControlService {
         record_session_id(&req.session_id);
         // Without a kind there is no configuration to check: it is named alone.
         let kind = kind_from_proto(req.kind).map_err(|v| Error::InvalidArgument(vec![v]))?;
+        let airframe = req
+            .airframe
+            .as_ref()
+            .map(convert::airframe_from_proto)
+            .transpose()
+            .map_err(Error::InvalidArgument)?;
         let new = NewSession {
             id: req.session_id,
             kind,
             preset: req.preset,
+            airframe,
         };
         let summary = self
             .store
             .create(&caller, new, |config| overlay(config, req.config.as_ref()))?;
+        self.store.settle().await;
         record_session_id(&summary.id);
         tracing::info!(session_id = %summary.id, kind = %summary.kind, "session created");
         Ok(Response::new(proto::CreateSessionResponse {
@@ -231,6 +271,7 @@ impl ControlServiceRpc for ControlService {
         let req = request.into_inner();
         record_session_id(&req.session_id);
         let summary = self.store.reset(&caller, &req.session_id)?;
+        self.store.settle().await;
         Ok(Response::new(proto::ResetSessionResponse {
             session: Some(convert::session_info(summary)),
         }))
@@ -244,6 +285,7 @@ impl ControlServiceRpc for ControlService {
         let req = request.into_inner();
         record_session_id(&req.session_id);
         self.store.delete(&caller, &req.session_id)?;
+        self.store.settle().await;
         tracing::info!("session deleted");
         Ok(Response::new(proto::DeleteSessionResponse {}))
     }
@@ -256,10 +298,12 @@ impl ControlServiceRpc for ControlService {
         let req = request.into_inner();
         record_session_id(&req.session_id);
         let record = self.step_one(&caller, &req)?;
-        Ok(Response::new(convert::step_response(
-            req.session_id,
-            &record,
-        )))
+        let mut response = convert::step_response(req.session_id, &record);
+        if let Some(commit) = self.sync_commit() {
+            commit.await;
+            committed(&mut response);
+        }
+        Ok(Response::new(response))
     }
 
     type StepStreamStream = ReceiverStream<Result<proto::StepStreamResponse, Status>>;
@@ -272,7 +316,17 @@ impl ControlServiceRpc for ControlService {
         let caller = caller_of(&request);
         let peer = peer_of(&request);
         let stream = spawn_lockstep(request.into_inner(), Span::current(), peer, move |item| {
-            Ok(service.step_stream_item(&caller, item))
+            let mut response = service.step_stream_item(&caller, item);
+            let commit = service.sync_commit();
+            async move {
+                if let Some(commit) = commit {
+                    commit.await;
+                    if let Some(step_stream_response::Result::Step(step)) = &mut response.result {
+                        committed(step);
+                    }
+                }
+                Ok(response)
+            }
         });
         Ok(Response::new(stream))
     }
@@ -283,7 +337,12 @@ impl ControlServiceRpc for ControlService {
     ) -> Result<Response<proto::StepBatchResponse>, Status> {
         let caller = caller_of(&request);
         let batch = request.into_inner();
-        Ok(Response::new(self.step_batch(&caller, batch, false)?))
+        let mut response = self.step_batch(&caller, batch, false)?;
+        if let Some(commit) = self.sync_commit() {
+            commit.await;
+            batch_committed(&mut response);
+        }
+        Ok(Response::new(response))
     }
 
     type StepBatchStreamStream = ReceiverStream<Result<proto::StepBatchStreamResponse, Status>>;
@@ -301,15 +360,52 @@ impl ControlServiceRpc for ControlService {
             peer,
             move |item: proto::StepBatchStreamRequest| {
                 let batch = item.batch.unwrap_or_default();
-                Ok(proto::StepBatchStreamResponse {
-                    batch: Some(
-                        service
-                            .step_batch(&caller, batch, true)
-                            .map_err(|e| Status::from(e.prefixed("batch")))?,
-                    ),
-                })
+                let answer = service
+                    .step_batch(&caller, batch, true)
+                    .map_err(|e| Status::from(e.prefixed("batch")));
+                let commit = service.sync_commit();
+                async move {
+                    let mut batch = answer?;
+                    if let Some(commit) = commit {
+                        commit.await;
+                        batch_committed(&mut batch);
+                    }
+                    Ok(proto::StepBatchStreamResponse { batch: Some(batch) })
+                }
             },
         );
         Ok(Response::new(stream))
+    }
+
+    async fn snapshot_session(
+        &self,
+        request: Request<proto::SnapshotSessionRequest>,
+    ) -> Result<Response<proto::SnapshotSessionResponse>, Status> {
+        let caller = caller_of(&request);
+        let req = request.into_inner();
+        record_session_id(&req.session_id);
+        let (summary, snapshot) = self.store.snapshot(&caller, &req.session_id)?;
+        Ok(Response::new(proto::SnapshotSessionResponse {
+            snapshot: Some(convert::snapshot_to_proto(summary, &snapshot)),
+        }))
+    }
+
+    async fn restore_session(
+        &self,
+        request: Request<proto::RestoreSessionRequest>,
+    ) -> Result<Response<proto::RestoreSessionResponse>, Status> {
+        let caller = caller_of(&request);
+        let req = request.into_inner();
+        record_session_id(&req.session_id);
+        let snapshot = convert::snapshot_from_proto(req.snapshot)?;
+        let summary = self
+            .store
+            .restore(&caller, &req.session_id, snapshot, req.replace)?;
+        self.store.settle().await;
+        record_session_id(&summary.id);
+        tracing::info!(session_id = %summary.id, kind = %summary.kind, "session restored from a snapshot");
+        Ok(Response::new(proto::RestoreSessionResponse {
+            session: Some(convert::session_info(summary)),
+        }))
     }
 }

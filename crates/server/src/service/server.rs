@@ -22,7 +22,8 @@ use super::telemetry::TelemetryLayer;
 use super::transport::{self, AdmissionLayer, AdmissionLimits, ListenerConfig, TlsFiles};
 use crate::metrics::endpoint::Endpoint;
 use crate::options::ServerOptions;
-use crate::session::{SessionStore, StoreConfig};
+use crate::session::durability::{self, Backend, Journal, JournalConfig, Redb};
+use crate::session::{SessionStore, StoreConfig, StoreObserver};
 
 pub type ServeError = Box<dyn std::error::Error + Send + Sync>;
 
@@ -84,13 +85,7 @@ pub async fn serve(
     // Serves the metrics until this function returns.
     let endpoint = Endpoint::start(&options, metrics_listener).await?;
     let metrics = endpoint.metrics.clone();
-    let store = Arc::new(SessionStore::observed(
-        StoreConfig {
-            max_sessions: options.max_sessions,
-            idle_ttl: options.session_ttl,
-        },
-        endpoint.observer(),
-    ));
+    let store = Arc::new(open_store(&options, endpoint.observer())?);
     let evictor = store.spawn_evictor();
 
     let (health, health_service) = tonic_health::server::health_reporter();
@@ -118,7 +113,7 @@ pub async fn serve(
     // gzip is taken when a client sends it, and sent when a client accepts
     // it. Tokens guard ControlService alone: health and reflection stay open.
     let control = InterceptedService::new(
-        ControlServiceServer::new(ControlService::new(store, options.max_message_size))
+        ControlServiceServer::new(ControlService::new(store.clone(), options.max_message_size))
             .max_decoding_message_size(options.max_message_size)
             .max_encoding_message_size(options.max_message_size)
             .accept_compressed(Gzip)
@@ -202,10 +197,52 @@ pub async fn serve(
     if let Some(evictor) = evictor {
         evictor.abort();
     }
+    // Every session checkpointed and committed before the process ends.
+    let closing = store.clone();
+    tokio::task::spawn_blocking(move || closing.close())
+        .await
+        .map_err(ServeError::from)?;
     if let Some(reloader) = reloader {
         reloader.abort();
     }
     result
+}
+
+/// The session store the options ask for: in memory only (`--state-dir
+/// ''`), or over the state directory, with every session stored there back.
+fn open_store(
+    options: &ServerOptions,
+    observer: Arc<dyn StoreObserver>,
+) -> Result<SessionStore, ServeError> {
+    let config = StoreConfig {
+        max_sessions: options.max_sessions,
+        idle_ttl: options.session_ttl,
+        checkpoint_every: options.checkpoint_every,
+    };
+    let Some(dir) = &options.state_dir else {
+        tracing::info!("sessions in memory only (--state-dir ''): none outlives the process");
+        return Ok(SessionStore::observed(config, observer));
+    };
+    let started = std::time::Instant::now();
+    let backend: Arc<dyn Backend> = Arc::new(Redb::open(dir)?);
+    let recovered = durability::recover(&*backend, backend.load()?)?;
+    let sessions = recovered.len();
+    let journal = Journal::start(
+        backend,
+        JournalConfig {
+            commit_interval: options.commit_interval,
+            sync_commit: options.sync_commit,
+        },
+        observer.clone(),
+    )?;
+    let store = SessionStore::durable(config, observer, journal, recovered);
+    tracing::info!(
+        state = store.describe_state().unwrap_or_default(),
+        sessions,
+        restore_seconds = started.elapsed().as_secs_f64(),
+        "sessions restored from the state store"
+    );
+    Ok(store)
 }
 
 /// Re-reads the tokens on every SIGHUP; a file that no longer reads keeps

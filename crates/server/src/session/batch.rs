@@ -36,6 +36,8 @@ pub struct AnswerSize {
 pub struct BatchStep<'a> {
     pub session_id: &'a str,
     pub sequence: u64,
+    /// The last sequence the client saw accepted (0: not said).
+    pub previous_sequence: u64,
     pub input: Result<StepInput>,
 }
 
@@ -96,7 +98,13 @@ impl SessionStore {
                         "session_id",
                         format!("the session is already stepped by steps[{j}] of this batch"),
                     ))),
-                    None => self.step(caller, step.session_id, step.sequence, step.input),
+                    None => self.step(
+                        caller,
+                        step.session_id,
+                        step.sequence,
+                        step.previous_sequence,
+                        step.input,
+                    ),
                 }
                 .map_err(|e| e.prefixed(&format!("steps[{i}]")))
             })

@@ -22,6 +22,11 @@ pub struct StepRecord {
     /// Time the controller spent on this step, ns (the one value that is not
     /// reproducible between runs).
     pub compute_time_ns: u64,
+    /// The highest sequence of the session the state store has committed,
+    /// as of this answer; `None` without a state store. Not part of the
+    /// step: the store fills it in for each answer, a retry's too.
+    #[serde(skip)]
+    pub durable_sequence: Option<u64>,
 }
 
 /// What a client may read about a session without stepping it.
@@ -175,9 +180,17 @@ impl Session {
     /// be at least 1 and above the last accepted one; the last one again
     /// answers the cached record without stepping (and without looking at
     /// `input`, which may then be anything, even an error); a lower one is
-    /// `FailedPrecondition`. On any error the session is left as it was.
-    /// A failed session steps no more (`FailedPrecondition`, type FAILED).
-    pub fn step(&mut self, sequence: u64, input: Result<StepInput>) -> Result<StepRecord> {
+    /// `FailedPrecondition`. `previous` is the last sequence the client saw
+    /// accepted (0: not said): a session behind it lost steps in a restart
+    /// or failover, and refuses with type BEHIND so that the client re-sends
+    /// them first. On any error the session is left as it was. A failed
+    /// session steps no more (`FailedPrecondition`, type FAILED).
+    pub fn step(
+        &mut self,
+        sequence: u64,
+        previous: u64,
+        input: Result<StepInput>,
+    ) -> Result<StepRecord> {
         // One clock read serves both the idle time and the compute time.
         let started = Instant::now();
         self.last_used = started;
@@ -191,20 +204,33 @@ impl Session {
         if sequence == 0 {
             return Err(Error::invalid("sequence", "must be at least 1"));
         }
-        if let Some(last) = self.last {
-            if sequence == last.sequence {
-                return Ok(last);
-            }
-            if sequence < last.sequence {
-                return Err(Error::FailedPrecondition {
-                    precondition: Precondition::Sequence,
-                    subject: "sequence".into(),
-                    description: format!(
-                        "{sequence} is below the last accepted sequence {}",
-                        last.sequence
-                    ),
-                });
-            }
+        if let Some(last) = self.last
+            && sequence == last.sequence
+        {
+            return Ok(last);
+        }
+        if previous > self.last_sequence() {
+            return Err(Error::FailedPrecondition {
+                precondition: Precondition::Behind,
+                subject: "previous_sequence".into(),
+                description: format!(
+                    "the session's last accepted sequence is {}, behind {previous}: re-send the steps after {} first",
+                    self.last_sequence(),
+                    self.last_sequence()
+                ),
+            });
+        }
+        if let Some(last) = self.last
+            && sequence < last.sequence
+        {
+            return Err(Error::FailedPrecondition {
+                precondition: Precondition::Sequence,
+                subject: "sequence".into(),
+                description: format!(
+                    "{sequence} is below the last accepted sequence {}",
+                    last.sequence
+                ),
+            });
         }
         let input = input?;
         #[cfg(feature = "fault-injection")]
@@ -219,6 +245,7 @@ impl Session {
             step_index: self.step_count,
             output,
             compute_time_ns,
+            durable_sequence: None,
         };
         self.last = Some(record);
         Ok(record)
@@ -237,7 +264,8 @@ impl Session {
         }
     }
 
-    /// A session from a snapshot of this version; its idle time starts now.
+    /// A session from a snapshot of this version whose configuration is
+    /// valid (a snapshot may come from anywhere); its idle time starts now.
     pub fn restore(snapshot: SessionSnapshot) -> Result<Self> {
         if snapshot.version != SessionSnapshot::VERSION {
             return Err(Error::invalid(
@@ -249,6 +277,8 @@ impl Session {
                 ),
             ));
         }
+        Controller::new(&snapshot.controller.config())
+            .map_err(|e| Error::from(e).prefixed("config"))?;
         Ok(Self {
             id: snapshot.id,
             preset: snapshot.preset,
@@ -263,7 +293,7 @@ impl Session {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use nalgebra::Vector3;
 
     use super::*;
@@ -281,8 +311,8 @@ mod tests {
         }
     }
 
-    fn composite() -> Session {
-        let config = preset(ControllerKind::Composite, "default").unwrap();
+    fn fresh(kind: ControllerKind) -> Session {
+        let config = preset(kind, "default").unwrap();
         Session::new(
             "s1".into(),
             "default".into(),
@@ -291,19 +321,51 @@ mod tests {
         )
     }
 
+    fn composite() -> Session {
+        fresh(ControllerKind::Composite)
+    }
+
+    /// A session of `kind` after `steps` steps numbered from 1.
+    pub(crate) fn stepped(kind: ControllerKind, steps: u32) -> Session {
+        let mut session = fresh(kind);
+        for k in 1..=steps {
+            session.step(u64::from(k), 0, Ok(input(k))).unwrap();
+        }
+        session
+    }
+
+    #[test]
+    fn a_session_behind_the_client_refuses_until_the_missing_steps_come() {
+        let mut s = stepped(ControllerKind::Composite, 3);
+        let behind = s.step(6, 5, Ok(input(6))).unwrap_err();
+        assert!(matches!(
+            behind,
+            Error::FailedPrecondition {
+                precondition: Precondition::Behind,
+                ..
+            }
+        ));
+        assert_eq!(s.last_sequence(), 3);
+        s.step(4, 3, Ok(input(4))).unwrap();
+        s.step(5, 4, Ok(input(5))).unwrap();
+        assert_eq!(s.step(6, 5, Ok(input(6))).unwrap().step_index, 6);
+        // A retry of the last step is answered whatever `previous` says.
+        assert_eq!(s.step(6, 9, Ok(input(6))).unwrap().sequence, 6);
+    }
+
     #[test]
     fn snapshot_round_trips_through_json_bit_for_bit() {
         let mut original = composite();
         for k in 1..=50 {
-            original.step(u64::from(k), Ok(input(k))).unwrap();
+            original.step(u64::from(k), 0, Ok(input(k))).unwrap();
         }
         let json = serde_json::to_string(&original.snapshot()).unwrap();
         let mut restored = Session::restore(serde_json::from_str(&json).unwrap()).unwrap();
         assert_eq!(restored.step_count(), 50);
         assert_eq!(restored.last_sequence(), 50);
         for k in 51..=60 {
-            let a = original.step(u64::from(k), Ok(input(k))).unwrap();
-            let b = restored.step(u64::from(k), Ok(input(k))).unwrap();
+            let a = original.step(u64::from(k), 0, Ok(input(k))).unwrap();
+            let b = restored.step(u64::from(k), 0, Ok(input(k))).unwrap();
             assert_eq!(a.output, b.output);
             assert_eq!(a.step_index, b.step_index);
         }
@@ -323,23 +385,23 @@ mod tests {
     fn sequence_rules() {
         let mut s = composite();
         assert!(matches!(
-            s.step(0, Ok(input(1))),
+            s.step(0, 0, Ok(input(1))),
             Err(Error::InvalidArgument(_))
         ));
-        let first = s.step(5, Ok(input(1))).unwrap();
-        let retry = s.step(5, Ok(input(2))).unwrap();
+        let first = s.step(5, 0, Ok(input(1))).unwrap();
+        let retry = s.step(5, 0, Ok(input(2))).unwrap();
         assert_eq!(first, retry);
         // A retry is answered from the cache whatever its input says.
         let unreadable = Err(Error::invalid("attitude", "required"));
-        assert_eq!(s.step(5, unreadable).unwrap(), first);
+        assert_eq!(s.step(5, 0, unreadable).unwrap(), first);
         assert_eq!(s.step_count(), 1);
         assert!(matches!(
-            s.step(4, Ok(input(2))),
+            s.step(4, 0, Ok(input(2))),
             Err(Error::FailedPrecondition { .. })
         ));
-        assert_eq!(s.step(9, Ok(input(2))).unwrap().step_index, 2);
+        assert_eq!(s.step(9, 0, Ok(input(2))).unwrap().step_index, 2);
         s.reset();
         assert_eq!((s.step_count(), s.last_sequence()), (0, 0));
-        assert_eq!(s.step(1, Ok(input(1))).unwrap().output, first.output);
+        assert_eq!(s.step(1, 0, Ok(input(1))).unwrap().output, first.output);
     }
 }

@@ -4,11 +4,15 @@
 
 mod batch;
 mod caller;
+pub mod checkpoint;
+mod configure;
 mod controller_session;
+pub mod durability;
 mod id;
 mod observer;
 mod page_token;
 mod state;
+pub mod step_log;
 mod store;
 
 pub use batch::{AnswerSize, BatchStep, MAX_BATCH_STEPS};

@@ -6,6 +6,8 @@
 //! The calls are made on the request path, some under a session's lock:
 //! an observer must be quick and must never block.
 
+use std::time::Duration;
+
 use skyhold_control::ControllerKind;
 
 use super::controller_session::StepRecord;
@@ -34,6 +36,11 @@ pub trait StoreObserver: Send + Sync {
     fn retried(&self, _kind: ControllerKind) {}
     /// A step was refused (the session, if any, is unchanged).
     fn rejected(&self, _error: &Error) {}
+    /// The state store committed `changes` in `took`; `pending` more were
+    /// waiting when it finished (called from its writer thread).
+    fn state_committed(&self, _changes: usize, _took: Duration, _pending: u64) {}
+    /// A write of the state store failed (it is retried).
+    fn state_commit_failed(&self) {}
 }
 
 /// The observer of a store nobody watches.

@@ -1,13 +1,15 @@
 //! The one place sessions live. Everything that creates, finds, steps or
-//! removes a session goes through `SessionStore`, so that a durable store or
-//! snapshot/restore between replicas can later be put behind this type alone.
+//! removes a session goes through `SessionStore`, and so does everything
+//! that keeps them: with a state store (`durability`), each change is
+//! handed to the journal under the session's lock, in the order it was
+//! made, and each step's answer says how far the session is durable.
 //!
 //! Sessions sit in a sharded map (stepping one session takes a shard read
 //! lock and that session's own mutex, so sessions step in parallel); an
 //! ordered index of ids serves stable paging.
 
 use std::collections::BTreeSet;
-use std::ops::Bound;
+use std::ops::{Bound, Deref, DerefMut};
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard, PoisonError, RwLock, Weak};
@@ -16,10 +18,13 @@ use std::time::{Duration, Instant};
 use dashmap::DashMap;
 use dashmap::mapref::entry::Entry;
 
-use skyhold_control::{Controller, ControllerConfig, ControllerKind, FieldViolation, StepInput};
+use skyhold_control::{
+    AirframeModel, Controller, ControllerConfig, ControllerKind, FieldViolation, StepInput,
+};
 
 use super::caller::{Access, Caller};
 use super::controller_session::{Session, SessionSnapshot, SessionSummary, StepRecord};
+use super::durability::{Change, Journal, Mark, Recovered};
 use super::id::{generate_id, id_violation, require_id};
 use super::observer::{Removal, StoreObserver, Unobserved};
 use super::page_token::PageTokens;
@@ -30,13 +35,15 @@ pub const DEFAULT_PAGE_SIZE: usize = 100;
 pub const MAX_PAGE_SIZE: usize = 1000;
 
 /// What a new session is made of, as the request gave it.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct NewSession {
     /// Empty lets the store choose one.
     pub id: String,
     pub kind: ControllerKind,
     /// Empty means `default`.
     pub preset: String,
+    /// The vehicle the preset is described, when the request gives one.
+    pub airframe: Option<AirframeModel>,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -45,6 +52,32 @@ pub struct StoreConfig {
     pub max_sessions: usize,
     /// Sessions unused for this long are evicted; `None` keeps them forever.
     pub idle_ttl: Option<Duration>,
+    /// With a state store: a session is checkpointed whole after this many
+    /// logged steps (at least 1).
+    pub checkpoint_every: u64,
+}
+
+/// A session in the map, with what keeping it needs.
+struct Slot {
+    id: Arc<str>,
+    session: Session,
+    /// How far it is durable (unused without a state store).
+    mark: Mark,
+    /// Steps logged since its last checkpoint.
+    logged: u64,
+}
+
+impl Deref for Slot {
+    type Target = Session;
+    fn deref(&self) -> &Session {
+        &self.session
+    }
+}
+
+impl DerefMut for Slot {
+    fn deref_mut(&mut self) -> &mut Session {
+        &mut self.session
+    }
 }
 
 /// One page of `SessionStore::list`.
@@ -59,12 +92,13 @@ pub struct Page {
 }
 
 pub struct SessionStore {
-    sessions: DashMap<Arc<str>, Mutex<Session>>,
+    sessions: DashMap<Arc<str>, Mutex<Slot>>,
     index: RwLock<BTreeSet<Arc<str>>>,
     count: AtomicUsize,
     config: StoreConfig,
     page_tokens: PageTokens,
     observer: Arc<dyn StoreObserver>,
+    journal: Option<Journal>,
 }
 
 fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
@@ -87,6 +121,135 @@ impl SessionStore {
             config,
             page_tokens: PageTokens::new(),
             observer,
+            journal: None,
+        }
+    }
+
+    /// A store whose changes go to `journal`, holding the sessions a state
+    /// store gave back (`recover`); those that changed in coming back are
+    /// written anew.
+    pub fn durable(
+        config: StoreConfig,
+        observer: Arc<dyn StoreObserver>,
+        journal: Journal,
+        recovered: Vec<Recovered>,
+    ) -> Self {
+        let mut store = Self::observed(config, observer);
+        store.journal = Some(journal);
+        if recovered.len() > config.max_sessions {
+            tracing::warn!(
+                sessions = recovered.len(),
+                max_sessions = config.max_sessions,
+                "more sessions restored than --max-sessions: none can be created until some are deleted"
+            );
+        }
+        for Recovered {
+            session,
+            durable,
+            rewrite,
+        } in recovered
+        {
+            let id: Arc<str> = session.id().into();
+            let kind = session.kind();
+            let mut slot = Slot {
+                id: id.clone(),
+                session,
+                mark: Mark::at(durable),
+                logged: 0,
+            };
+            if rewrite {
+                store.checkpoint(&mut slot);
+            }
+            store.sessions.insert(id.clone(), Mutex::new(slot));
+            store
+                .index
+                .get_mut()
+                .unwrap_or_else(PoisonError::into_inner)
+                .insert(id);
+            store.count.fetch_add(1, Ordering::AcqRel);
+            store.observer.created(kind);
+        }
+        store
+    }
+
+    /// What keeps the sessions, for the logs; `None` in memory only.
+    pub fn describe_state(&self) -> Option<&str> {
+        self.journal.as_ref().map(Journal::describe)
+    }
+
+    /// Whether answers wait for the state store (`--sync-commit`).
+    pub fn sync_commit(&self) -> bool {
+        self.journal.as_ref().is_some_and(Journal::sync_commit)
+    }
+
+    /// Completes once every change made before the call is committed (at
+    /// once without a state store).
+    pub fn settle(&self) -> impl Future<Output = ()> + Send + 'static + use<> {
+        let settled = self.journal.as_ref().map(Journal::settle);
+        async move {
+            if let Some(settled) = settled {
+                settled.await;
+            }
+        }
+    }
+
+    /// At shutdown: checkpoints every session with logged steps, commits
+    /// everything and stops the writer. Blocks until it is written.
+    pub fn close(&self) {
+        let Some(journal) = &self.journal else {
+            return;
+        };
+        let mut written = 0usize;
+        for entry in &self.sessions {
+            let mut slot = lock(entry.value());
+            if slot.logged > 0 {
+                self.checkpoint(&mut slot);
+                written += 1;
+            }
+        }
+        journal.close();
+        tracing::info!(
+            checkpoints = written,
+            sessions = self.len(),
+            "state store closed: every session is committed"
+        );
+    }
+
+    /// Hands the whole session to the journal (its log restarts).
+    fn checkpoint(&self, slot: &mut Slot) {
+        if let Some(journal) = &self.journal {
+            slot.logged = 0;
+            journal.submit(Change::Checkpoint {
+                id: slot.id.clone(),
+                snapshot: Box::new(slot.session.snapshot()),
+                mark: slot.mark.clone(),
+            });
+        }
+    }
+
+    /// Hands one accepted step to the journal, or the whole session when a
+    /// checkpoint is due.
+    fn log_step(&self, slot: &mut Slot, sequence: u64, input: StepInput) {
+        if let Some(journal) = &self.journal {
+            slot.logged += 1;
+            if slot.logged >= self.config.checkpoint_every {
+                self.checkpoint(slot);
+            } else {
+                journal.submit(Change::Step {
+                    id: slot.id.clone(),
+                    sequence,
+                    input,
+                    mark: slot.mark.clone(),
+                });
+            }
+        }
+    }
+
+    /// Tells the journal a session is gone; called under the map's lock, so
+    /// that a session created again under the same id comes after it.
+    fn gone(&self, id: &Arc<str>) {
+        if let Some(journal) = &self.journal {
+            journal.submit(Change::Delete { id: id.clone() });
         }
     }
 
@@ -99,16 +262,16 @@ impl SessionStore {
     }
 
     /// Creates a session: checks the id (empty lets the store choose one),
-    /// resolves the preset (empty means `default`), applies `configure`
-    /// (the request's overrides, which report their own violations) and
-    /// validates the result once, with every violation at once. Paths of
-    /// the configuration are reported under `config.<kind>`. The session
-    /// belongs to `caller`.
+    /// resolves the configuration (`configure::resolve`: the preset, empty
+    /// meaning `default`, the airframe and `configure`, the request's
+    /// overrides, which report their own violations) and validates the
+    /// result once, with every violation at once. Paths of the configuration
+    /// are reported under `config.<kind>`. The session belongs to `caller`.
     pub fn create(
         &self,
         caller: &Caller,
         new: NewSession,
-        configure: impl FnOnce(&mut ControllerConfig) -> Vec<FieldViolation>,
+        configure: impl Fn(&mut ControllerConfig) -> Vec<FieldViolation>,
     ) -> Result<SessionSummary> {
         let mut violations = Vec::new();
         if !new.id.is_empty() {
@@ -119,16 +282,9 @@ impl SessionStore {
         } else {
             new.preset
         };
-        let config = match skyhold_control::preset(new.kind, &preset) {
-            Ok(mut config) => {
-                violations.extend(configure(&mut config));
-                Some(config)
-            }
-            Err(err) => {
-                violations.extend(invalid_fields(err.into()));
-                None
-            }
-        };
+        let (config, found) =
+            super::configure::resolve(new.kind, &preset, new.airframe.as_ref(), configure);
+        violations.extend(found);
         let controller = match config {
             Some(config) if violations.is_empty() => Controller::new(&config)
                 .map_err(|e| Error::from(e).prefixed(&format!("config.{}", new.kind)))?,
@@ -144,10 +300,17 @@ impl SessionStore {
                     break Err(Error::SessionExists(key.to_string()));
                 }
                 Entry::Occupied(_) => continue,
-                Entry::Vacant(slot) => {
+                Entry::Vacant(vacant) => {
                     session.set_id(key.to_string());
                     let summary = session.summary();
-                    slot.insert(Mutex::new(session));
+                    let mut slot = Slot {
+                        id: key.clone(),
+                        session,
+                        mark: Mark::default(),
+                        logged: 0,
+                    };
+                    self.checkpoint(&mut slot);
+                    vacant.insert(Mutex::new(slot));
                     break Ok((key, summary));
                 }
             }
@@ -195,7 +358,7 @@ impl SessionStore {
         caller: &Caller,
         access: Access,
         id: &str,
-        f: impl FnOnce(&mut Session) -> T,
+        f: impl FnOnce(&mut Slot) -> T,
     ) -> Result<T> {
         require_id("session_id", id)?;
         match self.sessions.get(id) {
@@ -219,43 +382,53 @@ impl SessionStore {
     pub fn reset(&self, caller: &Caller, id: &str) -> Result<SessionSummary> {
         self.with(caller, Access::Write, id, |s| {
             s.reset();
+            self.checkpoint(s);
             s.summary()
         })
     }
 
-    /// Steps one session (see `Session::step` for the sequence rules);
-    /// `input` is the step as converted from the request, or why it could
-    /// not be. A panic inside the step is contained here: this request gets
-    /// `Internal`, the session is marked failed (it is not trusted again
-    /// until reset), and every other session goes on.
+    /// Steps one session (see `Session::step` for the sequence rules and
+    /// `previous`); `input` is the step as converted from the request, or
+    /// why it could not be. A panic inside the step is contained here: this
+    /// request gets `Internal`, the session is marked failed (it is not
+    /// trusted again until reset), and every other session goes on.
     pub fn step(
         &self,
         caller: &Caller,
         id: &str,
         sequence: u64,
+        previous: u64,
         input: Result<StepInput>,
     ) -> Result<StepRecord> {
         let result = self.with(caller, Access::Write, id, |s| {
             let steps_before = s.step_count();
-            let result = match catch_unwind(AssertUnwindSafe(|| s.step(sequence, input))) {
+            let logged = input.as_ref().ok().copied();
+            let mut result = match catch_unwind(AssertUnwindSafe(|| {
+                s.session.step(sequence, previous, input)
+            })) {
                 Ok(result) => result,
                 Err(panic) => {
                     let what = panic_message(panic.as_ref());
                     tracing::error!(session_id = %id, sequence, panic = %what, "a step panicked: session marked failed");
                     s.fail(format!("step {sequence} panicked: {what}"));
+                    self.checkpoint(s);
                     Err(Error::Internal(format!(
                         "step {sequence} of session {} failed inside the server; the session is marked failed until it is reset",
                         skyhold_control::echo(id)
                     )))
                 }
             };
-            if let Ok(record) = &result {
+            if let Ok(record) = &mut result {
                 // A retry answers the cached record and leaves the count.
                 if s.step_count() == steps_before {
                     self.observer.retried(s.kind());
                 } else {
                     self.observer.stepped(s.kind(), record);
+                    if let Some(input) = logged {
+                        self.log_step(s, sequence, input);
+                    }
                 }
+                record.durable_sequence = self.journal.as_ref().map(|_| s.mark.get());
             }
             result
         });
@@ -266,8 +439,77 @@ impl SessionStore {
         result
     }
 
-    pub fn snapshot(&self, caller: &Caller, id: &str) -> Result<SessionSnapshot> {
-        self.with(caller, Access::Read, id, |s| s.snapshot())
+    /// The whole session, with what GetSession says of it.
+    pub fn snapshot(&self, caller: &Caller, id: &str) -> Result<(SessionSummary, SessionSnapshot)> {
+        self.with(caller, Access::Read, id, |s| {
+            s.touch();
+            (s.summary(), s.session.snapshot())
+        })
+    }
+
+    /// Creates session `id` (empty: the snapshot's id) from a snapshot, or
+    /// with `replace` takes the place of the session of that id. The caller
+    /// must be the one the snapshot's session belongs to, and may write the
+    /// session it replaces.
+    pub fn restore(
+        &self,
+        caller: &Caller,
+        id: &str,
+        mut snapshot: SessionSnapshot,
+        replace: bool,
+    ) -> Result<SessionSummary> {
+        if !id.is_empty() {
+            snapshot.id = id.to_owned();
+        }
+        if let Some(violation) = id_violation("session_id", &snapshot.id) {
+            return Err(Error::InvalidArgument(vec![violation]));
+        }
+        // A session that belonged to no one (a server without tokens)
+        // belongs to whoever restores it.
+        if snapshot.owner.is_none() {
+            snapshot.owner = caller.owner().map(|o| o.to_string());
+        }
+        caller.check(Access::Write, snapshot.owner.as_deref(), &snapshot.id)?;
+        let session = Session::restore(snapshot)?;
+        let key: Arc<str> = session.id().into();
+        let summary = session.summary();
+        let kind = session.kind();
+        if let Some(entry) = self.sessions.get(&key) {
+            if !replace {
+                return Err(Error::SessionExists(key.to_string()));
+            }
+            let mut slot = lock(entry.value());
+            caller.check(Access::Write, slot.owner(), &key)?;
+            let old = slot.kind();
+            slot.session = session;
+            self.checkpoint(&mut slot);
+            self.observer.removed(old, Removal::Deleted);
+            self.observer.created(kind);
+            return Ok(summary);
+        }
+        self.reserve()?;
+        match self.sessions.entry(key.clone()) {
+            Entry::Occupied(_) => {
+                self.count.fetch_sub(1, Ordering::AcqRel);
+                Err(Error::SessionExists(key.to_string()))
+            }
+            Entry::Vacant(vacant) => {
+                let mut slot = Slot {
+                    id: key.clone(),
+                    session,
+                    mark: Mark::default(),
+                    logged: 0,
+                };
+                self.checkpoint(&mut slot);
+                vacant.insert(Mutex::new(slot));
+                self.index
+                    .write()
+                    .unwrap_or_else(PoisonError::into_inner)
+                    .insert(key);
+                self.observer.created(kind);
+                Ok(summary)
+            }
+        }
     }
 
     pub fn delete(&self, caller: &Caller, id: &str) -> Result<()> {
@@ -277,6 +519,9 @@ impl SessionStore {
             let check = caller.check(Access::Delete, lock(session).owner(), id);
             let allowed = check.is_ok();
             refused = check.err();
+            if allowed {
+                self.gone(&lock(session).id);
+            }
             allowed
         });
         match (removed, refused) {
@@ -381,7 +626,11 @@ impl SessionStore {
         let mut evicted = 0;
         for key in expired {
             let removed = self.sessions.remove_if(&key, |_, s| {
-                s.try_lock().is_ok_and(|s| s.idle_for(now) >= ttl)
+                let expired = s.try_lock().is_ok_and(|s| s.idle_for(now) >= ttl);
+                if expired {
+                    self.gone(&key);
+                }
+                expired
             });
             if let Some((key, session)) = removed {
                 tracing::info!(session_id = %key, "evicted idle session");
@@ -422,14 +671,6 @@ fn panic_message(panic: &(dyn std::any::Any + Send)) -> String {
     skyhold_control::echo(text)
 }
 
-/// The violations of an `InvalidArgument`; any other error has none.
-fn invalid_fields(err: Error) -> Vec<FieldViolation> {
-    match err {
-        Error::InvalidArgument(violations) => violations,
-        _ => Vec::new(),
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -439,6 +680,7 @@ mod tests {
         SessionStore::new(StoreConfig {
             max_sessions,
             idle_ttl,
+            checkpoint_every: 1000,
         })
     }
 
@@ -447,6 +689,7 @@ mod tests {
             id: id.into(),
             kind: ControllerKind::Cascade,
             preset: String::new(),
+            airframe: None,
         }
     }
 
@@ -523,7 +766,7 @@ mod tests {
         assert_eq!(s.list(&ops, 100, "").unwrap().total, 10);
         assert!(matches!(s.get(&bob, "a0"), Err(Error::PermissionDenied(_))));
         assert!(matches!(
-            s.step(&bob, "a0", 1, Err(Error::invalid("x", "y"))),
+            s.step(&bob, "a0", 1, 0, Err(Error::invalid("x", "y"))),
             Err(Error::PermissionDenied(_))
         ));
         assert!(matches!(

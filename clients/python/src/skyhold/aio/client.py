@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import weakref
 from collections.abc import AsyncIterator, Awaitable, Callable, Generator, Iterable, Sequence
 from types import TracebackType
 from typing import Any, TypeVar
@@ -12,8 +13,9 @@ import grpc
 from skyhold import convert
 from skyhold.aio.stream import AsyncBatchStream, AsyncSessionStream, AsyncStepStream
 from skyhold.channel import TlsLike, aio_channel, metadata
-from skyhold.convert import ConfigLike, Vector
+from skyhold.convert import AirframeLike, ConfigLike, Vector
 from skyhold.errors import AlreadyExists, NotFound, SkyholdError, from_rpc_error
+from skyhold.replay import ReplayLog, is_behind
 from skyhold.result import BatchResult, SessionInfo, StepResult, batch_results
 from skyhold.retry import NO_RETRY, RetryPolicy, call_with_retry_async, created_by_lost_attempt
 from skyhold.v1 import control_service_pb2 as pb
@@ -47,6 +49,8 @@ class AsyncClient:
         self._owns_channel = channel is None
         self.channel = channel if channel is not None else aio_channel(address, tls, options)
         self.stub = pb_grpc.ControlServiceStub(self.channel)
+        # As `Client._sessions`: every answer tells its session how far it is durable.
+        self._sessions: weakref.WeakValueDictionary[str, AsyncSession] = weakref.WeakValueDictionary()
 
     async def close(self) -> None:
         if self._owns_channel:
@@ -84,13 +88,16 @@ class AsyncClient:
         preset: str = "default",
         session_id: str | None = None,
         config: ConfigLike = None,
+        airframe: AirframeLike = None,
     ) -> _PendingSession:
         """As `Client.create_session`. Await it for the `AsyncSession`, or use
         it directly in `async with` to delete the session on exit."""
-        return _PendingSession(lambda: self._create(kind, preset, session_id, config))
+        return _PendingSession(lambda: self._create(kind, preset, session_id, config, airframe))
 
-    async def _create(self, kind: str, preset: str, session_id: str | None, config: ConfigLike) -> AsyncSession:
-        request = convert.create_session_request(kind, preset, session_id, config)
+    async def _create(
+        self, kind: str, preset: str, session_id: str | None, config: ConfigLike, airframe: AirframeLike
+    ) -> AsyncSession:
+        request = convert.create_session_request(kind, preset, session_id, config, airframe)
         retried: list[SkyholdError] = []
         try:
             response = await self._unary(
@@ -149,12 +156,22 @@ class AsyncClient:
                 raise
 
     async def send_step(self, request: pb.StepRequest) -> StepResult:
-        return StepResult.from_proto(await self._unary(self.stub.Step, request))
+        result = StepResult.from_proto(await self._unary(self.stub.Step, request))
+        self._settle(result.raw)
+        return result
+
+    def _settle(self, response: pb.StepResponse) -> None:
+        session = self._sessions.get(response.session_id)
+        if session is not None:
+            session._replay.settled(response)
 
     async def step_batch(self, requests: Iterable[pb.StepRequest], *, return_errors: bool = False) -> list[BatchResult]:
         """As `Client.step_batch`."""
         request = pb.StepBatchRequest(steps=list(requests))
         response = await self._unary(self.stub.StepBatch, request)
+        for item in response.results:
+            if item.WhichOneof("result") == "step":
+                self._settle(item.step)
         return batch_results(response, len(request.steps), return_errors)
 
     def stream(self, *, step_timeout: float | None = None, stream_timeout: float = 3600.0) -> AsyncStepStream:
@@ -194,6 +211,8 @@ class AsyncSession:
         self.session_id = info.session_id
         self.kind = info.kind
         self._last_sequence = info.last_sequence
+        self._replay = ReplayLog(info.last_sequence)
+        client._sessions[self.session_id] = self
 
     def __repr__(self) -> str:
         return f"AsyncSession({self.session_id!r}, kind={self.kind!r})"
@@ -225,7 +244,9 @@ class AsyncSession:
         return self._follow(await self.client.session_info(self.session_id))
 
     async def reset(self) -> SessionInfo:
-        return self._follow(await self.client.reset_session(self.session_id))
+        info = await self.client.reset_session(self.session_id)
+        self._replay.reset()
+        return self._follow(info)
 
     async def delete(self) -> None:
         await self.client.delete_session(self.session_id)
@@ -245,7 +266,32 @@ class AsyncSession:
         convert.fill_step_request(
             request, self.session_id, self.take_sequence(), dt, attitude, reference, gyro, airspeed, reference_rates
         )
+        self._replay.sent(request)
         return request
+
+    @property
+    def unsettled(self) -> int:
+        """As `Session.unsettled`."""
+        return len(self._replay)
+
+    async def replay(self, send: Callable[[pb.StepRequest], Awaitable[StepResult]] | None = None) -> int:
+        """As `Session.replay`."""
+        resend = self._replay.after(self.session_id, (await self.get()).last_sequence)
+        for request in resend:
+            await (send or self.client.send_step)(request)
+        return len(resend)
+
+    async def _step_replaying(
+        self, request: pb.StepRequest, send: Callable[[pb.StepRequest], Awaitable[StepResult]]
+    ) -> StepResult:
+        try:
+            return await send(request)
+        except SkyholdError as error:
+            if not is_behind(error):
+                raise
+        await self.replay(send)
+        request.previous_sequence = 0
+        return await send(request)
 
     def take_sequence(self) -> int:
         """As `Session.take_sequence` (the event loop is single-threaded, so no lock)."""
@@ -264,7 +310,7 @@ class AsyncSession:
     ) -> StepResult:
         """As `Session.step`."""
         request = self.request(dt, attitude, reference, gyro=gyro, airspeed=airspeed, reference_rates=reference_rates)
-        return await self.client.send_step(request)
+        return await self._step_replaying(request, self.client.send_step)
 
     def stream(self, *, step_timeout: float | None = None, stream_timeout: float = 3600.0) -> AsyncSessionStream:
         return AsyncSessionStream(self, step_timeout=step_timeout, stream_timeout=stream_timeout)

@@ -13,7 +13,8 @@ from typing import TYPE_CHECKING, Generic, TypeVar, cast
 import grpc
 
 from skyhold.convert import Vector, fill_step_request
-from skyhold.errors import DeadlineExceeded, Unavailable, from_rpc_error
+from skyhold.errors import DeadlineExceeded, SkyholdError, Unavailable, from_rpc_error
+from skyhold.replay import is_behind
 from skyhold.result import BatchResult, StepResult, batch_results, stream_result
 from skyhold.retry import call_with_retry_async
 from skyhold.v1 import control_service_pb2 as pb
@@ -132,7 +133,9 @@ class AsyncStepStream:
 
     async def send(self, request: pb.StepRequest) -> StepResult:
         response = await self._lockstep.exchange(pb.StepStreamRequest(step=request))
-        return stream_result(request.session_id, request.sequence, response)
+        result = stream_result(request.session_id, request.sequence, response)
+        self._lockstep._client._settle(result.raw)
+        return result
 
     async def step(
         self,
@@ -149,7 +152,15 @@ class AsyncStepStream:
         message = pb.StepStreamRequest()
         session_id, sequence = session.session_id, session.take_sequence()
         fill_step_request(message.step, session_id, sequence, dt, attitude, reference, gyro, airspeed, reference_rates)
-        return stream_result(session_id, sequence, await self._lockstep.exchange(message))
+        session._replay.sent(message.step)
+        try:
+            result = stream_result(session_id, sequence, await self._lockstep.exchange(message))
+        except SkyholdError as error:
+            if not is_behind(error):
+                raise
+            return await session._step_replaying(message.step, self.send)
+        session._replay.settled(result.raw)
+        return result
 
     async def close(self) -> None:
         await self._lockstep.close()
@@ -212,6 +223,9 @@ class AsyncBatchStream:
     async def step_batch(self, requests: Iterable[pb.StepRequest], *, return_errors: bool = False) -> list[BatchResult]:
         batch = pb.StepBatchRequest(steps=list(requests))
         response = await self._lockstep.exchange(pb.StepBatchStreamRequest(batch=batch))
+        for item in response.batch.results:
+            if item.WhichOneof("result") == "step":
+                self._lockstep._client._settle(item.step)
         return batch_results(response.batch, len(batch.steps), return_errors)
 
     async def close(self) -> None:

@@ -40,6 +40,34 @@ KINEMATICS_MODE_CONSTANT: KinematicsMode.ValueType  # 2
 """The paper's normalised model g1 = diag(b1)."""
 Global___KinematicsMode: _TypeAlias = KinematicsMode  # noqa: Y015
 
+class _YawMode:
+    ValueType = _typing.NewType("ValueType", _builtins.int)
+    V: _TypeAlias = ValueType  # noqa: Y015
+
+class _YawModeEnumTypeWrapper(_enum_type_wrapper._EnumTypeWrapper[_YawMode.ValueType], _builtins.type):
+    DESCRIPTOR: _descriptor.EnumDescriptor
+    YAW_MODE_UNSPECIFIED: _YawMode.ValueType  # 0
+    """Take the preset's mode (`track`)."""
+    YAW_MODE_TRACK: _YawMode.ValueType  # 1
+    """The given yaw reference."""
+    YAW_MODE_COORDINATED: _YawMode.ValueType  # 2
+    """The given yaw reference plus the turn of the commanded bank, g tan(phi_d) / V
+    integrated since the session started (a coordinated turn: no sideslip).
+    """
+
+class YawMode(_YawMode, metaclass=_YawModeEnumTypeWrapper):
+    """What the yaw channel tracks."""
+
+YAW_MODE_UNSPECIFIED: YawMode.ValueType  # 0
+"""Take the preset's mode (`track`)."""
+YAW_MODE_TRACK: YawMode.ValueType  # 1
+"""The given yaw reference."""
+YAW_MODE_COORDINATED: YawMode.ValueType  # 2
+"""The given yaw reference plus the turn of the commanded bank, g tan(phi_d) / V
+integrated since the session started (a coordinated turn: no sideslip).
+"""
+Global___YawMode: _TypeAlias = YawMode  # noqa: Y015
+
 @_typing.final
 class Axes(_message.Message):
     """Configuration of a session's controller. In a request every field may be
@@ -481,21 +509,27 @@ class DisturbanceObserverConfig(_message.Message):
     KINEMATIC_ENABLED_FIELD_NUMBER: _builtins.int
     K1_FIELD_NUMBER: _builtins.int
     K2_FIELD_NUMBER: _builtins.int
+    K2_NO_GYRO_FIELD_NUMBER: _builtins.int
     kinematic_enabled: _builtins.bool
     @_builtins.property
     def k1(self) -> Global___Axes: ...
     @_builtins.property
     def k2(self) -> Global___Axes: ...
+    @_builtins.property
+    def k2_no_gyro(self) -> Global___Axes:
+        """K2 on steps without gyro rates."""
+
     def __init__(
         self,
         *,
         kinematic_enabled: _builtins.bool | None = ...,
         k1: Global___Axes | None = ...,
         k2: Global___Axes | None = ...,
+        k2_no_gyro: Global___Axes | None = ...,
     ) -> None: ...
-    _HasFieldArgType: _TypeAlias = _typing.Literal["_kinematic_enabled", b"_kinematic_enabled", "k1", b"k1", "k2", b"k2", "kinematic_enabled", b"kinematic_enabled"]  # noqa: Y015
+    _HasFieldArgType: _TypeAlias = _typing.Literal["_kinematic_enabled", b"_kinematic_enabled", "k1", b"k1", "k2", b"k2", "k2_no_gyro", b"k2_no_gyro", "kinematic_enabled", b"kinematic_enabled"]  # noqa: Y015
     def HasField(self, field_name: _HasFieldArgType) -> _builtins.bool: ...
-    _ClearFieldArgType: _TypeAlias = _typing.Literal["_kinematic_enabled", b"_kinematic_enabled", "k1", b"k1", "k2", b"k2", "kinematic_enabled", b"kinematic_enabled"]  # noqa: Y015
+    _ClearFieldArgType: _TypeAlias = _typing.Literal["_kinematic_enabled", b"_kinematic_enabled", "k1", b"k1", "k2", b"k2", "k2_no_gyro", b"k2_no_gyro", "kinematic_enabled", b"kinematic_enabled"]  # noqa: Y015
     def ClearField(self, field_name: _ClearFieldArgType) -> None: ...
     _WhichOneofReturnType__kinematic_enabled: _TypeAlias = _typing.Literal["kinematic_enabled"]  # noqa: Y015
     _WhichOneofArgType__kinematic_enabled: _TypeAlias = _typing.Literal["_kinematic_enabled", b"_kinematic_enabled"]  # noqa: Y015
@@ -548,12 +582,37 @@ class TrackingConfig(_message.Message):
     KE2_FIELD_NUMBER: _builtins.int
     FILTER_TIME_CONSTANT_FIELD_NUMBER: _builtins.int
     REFERENCE_FILTER_BANDWIDTH_FIELD_NUMBER: _builtins.int
+    CANCEL_INJECTIONS_FIELD_NUMBER: _builtins.int
+    OUTPUT_BANDWIDTH_FIELD_NUMBER: _builtins.int
+    OUTPUT_BANDWIDTH_NO_GYRO_FIELD_NUMBER: _builtins.int
+    NO_GYRO_SPEED_FIELD_NUMBER: _builtins.int
+    CROSS_COUPLING_FIELD_NUMBER: _builtins.int
     filter_time_constant: _builtins.float
     reference_filter_bandwidth: _builtins.float
+    cancel_injections: _builtins.bool
+    """Whether the command cancels the observer's injections (the paper's
+    certainty-equivalence form; the `default` preset does not).
+    """
     @_builtins.property
     def ke1(self) -> Global___Axes: ...
     @_builtins.property
     def ke2(self) -> Global___Axes: ...
+    @_builtins.property
+    def output_bandwidth(self) -> Global___Axes:
+        """Bandwidth of the output filter on each surface's command, rad/s (0: none)."""
+
+    @_builtins.property
+    def output_bandwidth_no_gyro(self) -> Global___Axes:
+        """The same on steps without gyro rates."""
+
+    @_builtins.property
+    def no_gyro_speed(self) -> Global___Axes:
+        """On steps without gyro rates Ke1, Ke2, tau1 and tau2 are multiplied by this, in (0, 1]."""
+
+    @_builtins.property
+    def cross_coupling(self) -> Global___Axes:
+        """Gain on the cross term g1^T e1 of the command (the paper's: 1)."""
+
     def __init__(
         self,
         *,
@@ -561,15 +620,24 @@ class TrackingConfig(_message.Message):
         ke2: Global___Axes | None = ...,
         filter_time_constant: _builtins.float | None = ...,
         reference_filter_bandwidth: _builtins.float | None = ...,
+        cancel_injections: _builtins.bool | None = ...,
+        output_bandwidth: Global___Axes | None = ...,
+        output_bandwidth_no_gyro: Global___Axes | None = ...,
+        no_gyro_speed: Global___Axes | None = ...,
+        cross_coupling: Global___Axes | None = ...,
     ) -> None: ...
-    _HasFieldArgType: _TypeAlias = _typing.Literal["_filter_time_constant", b"_filter_time_constant", "_reference_filter_bandwidth", b"_reference_filter_bandwidth", "filter_time_constant", b"filter_time_constant", "ke1", b"ke1", "ke2", b"ke2", "reference_filter_bandwidth", b"reference_filter_bandwidth"]  # noqa: Y015
+    _HasFieldArgType: _TypeAlias = _typing.Literal["_cancel_injections", b"_cancel_injections", "_filter_time_constant", b"_filter_time_constant", "_reference_filter_bandwidth", b"_reference_filter_bandwidth", "cancel_injections", b"cancel_injections", "cross_coupling", b"cross_coupling", "filter_time_constant", b"filter_time_constant", "ke1", b"ke1", "ke2", b"ke2", "no_gyro_speed", b"no_gyro_speed", "output_bandwidth", b"output_bandwidth", "output_bandwidth_no_gyro", b"output_bandwidth_no_gyro", "reference_filter_bandwidth", b"reference_filter_bandwidth"]  # noqa: Y015
     def HasField(self, field_name: _HasFieldArgType) -> _builtins.bool: ...
-    _ClearFieldArgType: _TypeAlias = _typing.Literal["_filter_time_constant", b"_filter_time_constant", "_reference_filter_bandwidth", b"_reference_filter_bandwidth", "filter_time_constant", b"filter_time_constant", "ke1", b"ke1", "ke2", b"ke2", "reference_filter_bandwidth", b"reference_filter_bandwidth"]  # noqa: Y015
+    _ClearFieldArgType: _TypeAlias = _typing.Literal["_cancel_injections", b"_cancel_injections", "_filter_time_constant", b"_filter_time_constant", "_reference_filter_bandwidth", b"_reference_filter_bandwidth", "cancel_injections", b"cancel_injections", "cross_coupling", b"cross_coupling", "filter_time_constant", b"filter_time_constant", "ke1", b"ke1", "ke2", b"ke2", "no_gyro_speed", b"no_gyro_speed", "output_bandwidth", b"output_bandwidth", "output_bandwidth_no_gyro", b"output_bandwidth_no_gyro", "reference_filter_bandwidth", b"reference_filter_bandwidth"]  # noqa: Y015
     def ClearField(self, field_name: _ClearFieldArgType) -> None: ...
+    _WhichOneofReturnType__cancel_injections: _TypeAlias = _typing.Literal["cancel_injections"]  # noqa: Y015
+    _WhichOneofArgType__cancel_injections: _TypeAlias = _typing.Literal["_cancel_injections", b"_cancel_injections"]  # noqa: Y015
     _WhichOneofReturnType__filter_time_constant: _TypeAlias = _typing.Literal["filter_time_constant"]  # noqa: Y015
     _WhichOneofArgType__filter_time_constant: _TypeAlias = _typing.Literal["_filter_time_constant", b"_filter_time_constant"]  # noqa: Y015
     _WhichOneofReturnType__reference_filter_bandwidth: _TypeAlias = _typing.Literal["reference_filter_bandwidth"]  # noqa: Y015
     _WhichOneofArgType__reference_filter_bandwidth: _TypeAlias = _typing.Literal["_reference_filter_bandwidth", b"_reference_filter_bandwidth"]  # noqa: Y015
+    @_typing.overload
+    def WhichOneof(self, oneof_group: _WhichOneofArgType__cancel_injections) -> _WhichOneofReturnType__cancel_injections | None: ...
     @_typing.overload
     def WhichOneof(self, oneof_group: _WhichOneofArgType__filter_time_constant) -> _WhichOneofReturnType__filter_time_constant | None: ...
     @_typing.overload
@@ -579,6 +647,8 @@ Global___TrackingConfig: _TypeAlias = TrackingConfig  # noqa: Y015
 
 @_typing.final
 class EffectivenessConfig(_message.Message):
+    """G_hat: its nominal, the set it stays in and the least-squares law that learns it."""
+
     DESCRIPTOR: _descriptor.Descriptor
 
     NOMINAL_FIELD_NUMBER: _builtins.int
@@ -587,11 +657,31 @@ class EffectivenessConfig(_message.Message):
     GAMMA_FIELD_NUMBER: _builtins.int
     MIN_SCALE_FIELD_NUMBER: _builtins.int
     MAX_SCALE_FIELD_NUMBER: _builtins.int
+    RADIUS_FIELD_NUMBER: _builtins.int
+    MIN_SINGULAR_FIELD_NUMBER: _builtins.int
+    FORGETTING_TIME_FIELD_NUMBER: _builtins.int
+    REGRESSION_BANDWIDTH_FIELD_NUMBER: _builtins.int
+    EXCITATION_FIELD_NUMBER: _builtins.int
+    DEAD_ZONE_FIELD_NUMBER: _builtins.int
     trim_airspeed: _builtins.float
     adaptation_enabled: _builtins.bool
     gamma: _builtins.float
+    """Initial covariance of the least squares, relative."""
     min_scale: _builtins.float
+    """Each diagonal entry keeps its nominal's sign, within [min_scale, max_scale] of its magnitude."""
     max_scale: _builtins.float
+    radius: _builtins.float
+    """Every row of D^-1 (G_hat - N) at most radius long, D = diag(|N_ii|)."""
+    min_singular: _builtins.float
+    """Floor of the smallest singular value of D^-1 G_hat."""
+    forgetting_time: _builtins.float
+    """Forgetting time of the least squares, s."""
+    regression_bandwidth: _builtins.float
+    """Bandwidth of the regression's filters, rad/s."""
+    excitation: _builtins.float
+    """Learn only while the reference's angular acceleration exceeds this, rad/s^2."""
+    dead_zone: _builtins.float
+    """Dead zone on the prediction error, rad/s^3."""
     @_builtins.property
     def nominal(self) -> Global___EffectivenessMatrix: ...
     def __init__(
@@ -603,23 +693,47 @@ class EffectivenessConfig(_message.Message):
         gamma: _builtins.float | None = ...,
         min_scale: _builtins.float | None = ...,
         max_scale: _builtins.float | None = ...,
+        radius: _builtins.float | None = ...,
+        min_singular: _builtins.float | None = ...,
+        forgetting_time: _builtins.float | None = ...,
+        regression_bandwidth: _builtins.float | None = ...,
+        excitation: _builtins.float | None = ...,
+        dead_zone: _builtins.float | None = ...,
     ) -> None: ...
-    _HasFieldArgType: _TypeAlias = _typing.Literal["_adaptation_enabled", b"_adaptation_enabled", "_gamma", b"_gamma", "_max_scale", b"_max_scale", "_min_scale", b"_min_scale", "_trim_airspeed", b"_trim_airspeed", "adaptation_enabled", b"adaptation_enabled", "gamma", b"gamma", "max_scale", b"max_scale", "min_scale", b"min_scale", "nominal", b"nominal", "trim_airspeed", b"trim_airspeed"]  # noqa: Y015
+    _HasFieldArgType: _TypeAlias = _typing.Literal["_adaptation_enabled", b"_adaptation_enabled", "_dead_zone", b"_dead_zone", "_excitation", b"_excitation", "_forgetting_time", b"_forgetting_time", "_gamma", b"_gamma", "_max_scale", b"_max_scale", "_min_scale", b"_min_scale", "_min_singular", b"_min_singular", "_radius", b"_radius", "_regression_bandwidth", b"_regression_bandwidth", "_trim_airspeed", b"_trim_airspeed", "adaptation_enabled", b"adaptation_enabled", "dead_zone", b"dead_zone", "excitation", b"excitation", "forgetting_time", b"forgetting_time", "gamma", b"gamma", "max_scale", b"max_scale", "min_scale", b"min_scale", "min_singular", b"min_singular", "nominal", b"nominal", "radius", b"radius", "regression_bandwidth", b"regression_bandwidth", "trim_airspeed", b"trim_airspeed"]  # noqa: Y015
     def HasField(self, field_name: _HasFieldArgType) -> _builtins.bool: ...
-    _ClearFieldArgType: _TypeAlias = _typing.Literal["_adaptation_enabled", b"_adaptation_enabled", "_gamma", b"_gamma", "_max_scale", b"_max_scale", "_min_scale", b"_min_scale", "_trim_airspeed", b"_trim_airspeed", "adaptation_enabled", b"adaptation_enabled", "gamma", b"gamma", "max_scale", b"max_scale", "min_scale", b"min_scale", "nominal", b"nominal", "trim_airspeed", b"trim_airspeed"]  # noqa: Y015
+    _ClearFieldArgType: _TypeAlias = _typing.Literal["_adaptation_enabled", b"_adaptation_enabled", "_dead_zone", b"_dead_zone", "_excitation", b"_excitation", "_forgetting_time", b"_forgetting_time", "_gamma", b"_gamma", "_max_scale", b"_max_scale", "_min_scale", b"_min_scale", "_min_singular", b"_min_singular", "_radius", b"_radius", "_regression_bandwidth", b"_regression_bandwidth", "_trim_airspeed", b"_trim_airspeed", "adaptation_enabled", b"adaptation_enabled", "dead_zone", b"dead_zone", "excitation", b"excitation", "forgetting_time", b"forgetting_time", "gamma", b"gamma", "max_scale", b"max_scale", "min_scale", b"min_scale", "min_singular", b"min_singular", "nominal", b"nominal", "radius", b"radius", "regression_bandwidth", b"regression_bandwidth", "trim_airspeed", b"trim_airspeed"]  # noqa: Y015
     def ClearField(self, field_name: _ClearFieldArgType) -> None: ...
     _WhichOneofReturnType__adaptation_enabled: _TypeAlias = _typing.Literal["adaptation_enabled"]  # noqa: Y015
     _WhichOneofArgType__adaptation_enabled: _TypeAlias = _typing.Literal["_adaptation_enabled", b"_adaptation_enabled"]  # noqa: Y015
+    _WhichOneofReturnType__dead_zone: _TypeAlias = _typing.Literal["dead_zone"]  # noqa: Y015
+    _WhichOneofArgType__dead_zone: _TypeAlias = _typing.Literal["_dead_zone", b"_dead_zone"]  # noqa: Y015
+    _WhichOneofReturnType__excitation: _TypeAlias = _typing.Literal["excitation"]  # noqa: Y015
+    _WhichOneofArgType__excitation: _TypeAlias = _typing.Literal["_excitation", b"_excitation"]  # noqa: Y015
+    _WhichOneofReturnType__forgetting_time: _TypeAlias = _typing.Literal["forgetting_time"]  # noqa: Y015
+    _WhichOneofArgType__forgetting_time: _TypeAlias = _typing.Literal["_forgetting_time", b"_forgetting_time"]  # noqa: Y015
     _WhichOneofReturnType__gamma: _TypeAlias = _typing.Literal["gamma"]  # noqa: Y015
     _WhichOneofArgType__gamma: _TypeAlias = _typing.Literal["_gamma", b"_gamma"]  # noqa: Y015
     _WhichOneofReturnType__max_scale: _TypeAlias = _typing.Literal["max_scale"]  # noqa: Y015
     _WhichOneofArgType__max_scale: _TypeAlias = _typing.Literal["_max_scale", b"_max_scale"]  # noqa: Y015
     _WhichOneofReturnType__min_scale: _TypeAlias = _typing.Literal["min_scale"]  # noqa: Y015
     _WhichOneofArgType__min_scale: _TypeAlias = _typing.Literal["_min_scale", b"_min_scale"]  # noqa: Y015
+    _WhichOneofReturnType__min_singular: _TypeAlias = _typing.Literal["min_singular"]  # noqa: Y015
+    _WhichOneofArgType__min_singular: _TypeAlias = _typing.Literal["_min_singular", b"_min_singular"]  # noqa: Y015
+    _WhichOneofReturnType__radius: _TypeAlias = _typing.Literal["radius"]  # noqa: Y015
+    _WhichOneofArgType__radius: _TypeAlias = _typing.Literal["_radius", b"_radius"]  # noqa: Y015
+    _WhichOneofReturnType__regression_bandwidth: _TypeAlias = _typing.Literal["regression_bandwidth"]  # noqa: Y015
+    _WhichOneofArgType__regression_bandwidth: _TypeAlias = _typing.Literal["_regression_bandwidth", b"_regression_bandwidth"]  # noqa: Y015
     _WhichOneofReturnType__trim_airspeed: _TypeAlias = _typing.Literal["trim_airspeed"]  # noqa: Y015
     _WhichOneofArgType__trim_airspeed: _TypeAlias = _typing.Literal["_trim_airspeed", b"_trim_airspeed"]  # noqa: Y015
     @_typing.overload
     def WhichOneof(self, oneof_group: _WhichOneofArgType__adaptation_enabled) -> _WhichOneofReturnType__adaptation_enabled | None: ...
+    @_typing.overload
+    def WhichOneof(self, oneof_group: _WhichOneofArgType__dead_zone) -> _WhichOneofReturnType__dead_zone | None: ...
+    @_typing.overload
+    def WhichOneof(self, oneof_group: _WhichOneofArgType__excitation) -> _WhichOneofReturnType__excitation | None: ...
+    @_typing.overload
+    def WhichOneof(self, oneof_group: _WhichOneofArgType__forgetting_time) -> _WhichOneofReturnType__forgetting_time | None: ...
     @_typing.overload
     def WhichOneof(self, oneof_group: _WhichOneofArgType__gamma) -> _WhichOneofReturnType__gamma | None: ...
     @_typing.overload
@@ -627,9 +741,139 @@ class EffectivenessConfig(_message.Message):
     @_typing.overload
     def WhichOneof(self, oneof_group: _WhichOneofArgType__min_scale) -> _WhichOneofReturnType__min_scale | None: ...
     @_typing.overload
+    def WhichOneof(self, oneof_group: _WhichOneofArgType__min_singular) -> _WhichOneofReturnType__min_singular | None: ...
+    @_typing.overload
+    def WhichOneof(self, oneof_group: _WhichOneofArgType__radius) -> _WhichOneofReturnType__radius | None: ...
+    @_typing.overload
+    def WhichOneof(self, oneof_group: _WhichOneofArgType__regression_bandwidth) -> _WhichOneofReturnType__regression_bandwidth | None: ...
+    @_typing.overload
     def WhichOneof(self, oneof_group: _WhichOneofArgType__trim_airspeed) -> _WhichOneofReturnType__trim_airspeed | None: ...
 
 Global___EffectivenessConfig: _TypeAlias = EffectivenessConfig  # noqa: Y015
+
+@_typing.final
+class ObserverBandwidth(_message.Message):
+    """A second-order loop s^2 + 2 damping w s + w^2."""
+
+    DESCRIPTOR: _descriptor.Descriptor
+
+    BANDWIDTH_FIELD_NUMBER: _builtins.int
+    DAMPING_FIELD_NUMBER: _builtins.int
+    damping: _builtins.float
+    @_builtins.property
+    def bandwidth(self) -> Global___Axes:
+        """Natural frequency w, rad/s, per axis."""
+
+    def __init__(
+        self,
+        *,
+        bandwidth: Global___Axes | None = ...,
+        damping: _builtins.float | None = ...,
+    ) -> None: ...
+    _HasFieldArgType: _TypeAlias = _typing.Literal["_damping", b"_damping", "bandwidth", b"bandwidth", "damping", b"damping"]  # noqa: Y015
+    def HasField(self, field_name: _HasFieldArgType) -> _builtins.bool: ...
+    _ClearFieldArgType: _TypeAlias = _typing.Literal["_damping", b"_damping", "bandwidth", b"bandwidth", "damping", b"damping"]  # noqa: Y015
+    def ClearField(self, field_name: _ClearFieldArgType) -> None: ...
+    _WhichOneofReturnType__damping: _TypeAlias = _typing.Literal["damping"]  # noqa: Y015
+    _WhichOneofArgType__damping: _TypeAlias = _typing.Literal["_damping", b"_damping"]  # noqa: Y015
+    def WhichOneof(self, oneof_group: _WhichOneofArgType__damping) -> _WhichOneofReturnType__damping | None: ...
+
+Global___ObserverBandwidth: _TypeAlias = ObserverBandwidth  # noqa: Y015
+
+@_typing.final
+class CompositeBandwidths(_message.Message):
+    """The composite's loops as closed-loop bandwidths, rad/s, from which the
+    server derives its gains for the session's vehicle and control period
+    (docs/controller.md lists which gain each one sets and the rules checked).
+    """
+
+    DESCRIPTOR: _descriptor.Descriptor
+
+    ENABLED_FIELD_NUMBER: _builtins.int
+    ATTITUDE_FIELD_NUMBER: _builtins.int
+    RATE_FIELD_NUMBER: _builtins.int
+    GYRO_FIELD_NUMBER: _builtins.int
+    OBSERVER_FIELD_NUMBER: _builtins.int
+    OBSERVER_NO_GYRO_FIELD_NUMBER: _builtins.int
+    DISTURBANCE_FIELD_NUMBER: _builtins.int
+    DISTURBANCE_NO_GYRO_FIELD_NUMBER: _builtins.int
+    AUXILIARY_FIELD_NUMBER: _builtins.int
+    COMMAND_FILTER_FIELD_NUMBER: _builtins.int
+    OUTPUT_FIELD_NUMBER: _builtins.int
+    OUTPUT_NO_GYRO_FIELD_NUMBER: _builtins.int
+    MODEL_ERROR_FIELD_NUMBER: _builtins.int
+    ATTITUDE_NOISE_FIELD_NUMBER: _builtins.int
+    GYRO_NOISE_FIELD_NUMBER: _builtins.int
+    enabled: _builtins.bool
+    """False: the gains are used as given (the `paper` preset)."""
+    model_error: _builtins.float
+    """The gains stay stable for a true effectiveness within [1/model_error, model_error] of the nominal."""
+    attitude_noise: _builtins.float
+    """Sensor noise (standard deviations) the outputs must not chatter on: rad and rad/s."""
+    gyro_noise: _builtins.float
+    @_builtins.property
+    def attitude(self) -> Global___Axes: ...
+    @_builtins.property
+    def rate(self) -> Global___Axes: ...
+    @_builtins.property
+    def gyro(self) -> Global___Axes: ...
+    @_builtins.property
+    def observer(self) -> Global___ObserverBandwidth: ...
+    @_builtins.property
+    def observer_no_gyro(self) -> Global___ObserverBandwidth: ...
+    @_builtins.property
+    def disturbance(self) -> Global___Axes: ...
+    @_builtins.property
+    def disturbance_no_gyro(self) -> Global___Axes: ...
+    @_builtins.property
+    def auxiliary(self) -> Global___Axes: ...
+    @_builtins.property
+    def command_filter(self) -> Global___Axes: ...
+    @_builtins.property
+    def output(self) -> Global___Axes: ...
+    @_builtins.property
+    def output_no_gyro(self) -> Global___Axes: ...
+    def __init__(
+        self,
+        *,
+        enabled: _builtins.bool | None = ...,
+        attitude: Global___Axes | None = ...,
+        rate: Global___Axes | None = ...,
+        gyro: Global___Axes | None = ...,
+        observer: Global___ObserverBandwidth | None = ...,
+        observer_no_gyro: Global___ObserverBandwidth | None = ...,
+        disturbance: Global___Axes | None = ...,
+        disturbance_no_gyro: Global___Axes | None = ...,
+        auxiliary: Global___Axes | None = ...,
+        command_filter: Global___Axes | None = ...,
+        output: Global___Axes | None = ...,
+        output_no_gyro: Global___Axes | None = ...,
+        model_error: _builtins.float | None = ...,
+        attitude_noise: _builtins.float | None = ...,
+        gyro_noise: _builtins.float | None = ...,
+    ) -> None: ...
+    _HasFieldArgType: _TypeAlias = _typing.Literal["_attitude_noise", b"_attitude_noise", "_enabled", b"_enabled", "_gyro_noise", b"_gyro_noise", "_model_error", b"_model_error", "attitude", b"attitude", "attitude_noise", b"attitude_noise", "auxiliary", b"auxiliary", "command_filter", b"command_filter", "disturbance", b"disturbance", "disturbance_no_gyro", b"disturbance_no_gyro", "enabled", b"enabled", "gyro", b"gyro", "gyro_noise", b"gyro_noise", "model_error", b"model_error", "observer", b"observer", "observer_no_gyro", b"observer_no_gyro", "output", b"output", "output_no_gyro", b"output_no_gyro", "rate", b"rate"]  # noqa: Y015
+    def HasField(self, field_name: _HasFieldArgType) -> _builtins.bool: ...
+    _ClearFieldArgType: _TypeAlias = _typing.Literal["_attitude_noise", b"_attitude_noise", "_enabled", b"_enabled", "_gyro_noise", b"_gyro_noise", "_model_error", b"_model_error", "attitude", b"attitude", "attitude_noise", b"attitude_noise", "auxiliary", b"auxiliary", "command_filter", b"command_filter", "disturbance", b"disturbance", "disturbance_no_gyro", b"disturbance_no_gyro", "enabled", b"enabled", "gyro", b"gyro", "gyro_noise", b"gyro_noise", "model_error", b"model_error", "observer", b"observer", "observer_no_gyro", b"observer_no_gyro", "output", b"output", "output_no_gyro", b"output_no_gyro", "rate", b"rate"]  # noqa: Y015
+    def ClearField(self, field_name: _ClearFieldArgType) -> None: ...
+    _WhichOneofReturnType__attitude_noise: _TypeAlias = _typing.Literal["attitude_noise"]  # noqa: Y015
+    _WhichOneofArgType__attitude_noise: _TypeAlias = _typing.Literal["_attitude_noise", b"_attitude_noise"]  # noqa: Y015
+    _WhichOneofReturnType__enabled: _TypeAlias = _typing.Literal["enabled"]  # noqa: Y015
+    _WhichOneofArgType__enabled: _TypeAlias = _typing.Literal["_enabled", b"_enabled"]  # noqa: Y015
+    _WhichOneofReturnType__gyro_noise: _TypeAlias = _typing.Literal["gyro_noise"]  # noqa: Y015
+    _WhichOneofArgType__gyro_noise: _TypeAlias = _typing.Literal["_gyro_noise", b"_gyro_noise"]  # noqa: Y015
+    _WhichOneofReturnType__model_error: _TypeAlias = _typing.Literal["model_error"]  # noqa: Y015
+    _WhichOneofArgType__model_error: _TypeAlias = _typing.Literal["_model_error", b"_model_error"]  # noqa: Y015
+    @_typing.overload
+    def WhichOneof(self, oneof_group: _WhichOneofArgType__attitude_noise) -> _WhichOneofReturnType__attitude_noise | None: ...
+    @_typing.overload
+    def WhichOneof(self, oneof_group: _WhichOneofArgType__enabled) -> _WhichOneofReturnType__enabled | None: ...
+    @_typing.overload
+    def WhichOneof(self, oneof_group: _WhichOneofArgType__gyro_noise) -> _WhichOneofReturnType__gyro_noise | None: ...
+    @_typing.overload
+    def WhichOneof(self, oneof_group: _WhichOneofArgType__model_error) -> _WhichOneofReturnType__model_error | None: ...
+
+Global___CompositeBandwidths: _TypeAlias = CompositeBandwidths  # noqa: Y015
 
 @_typing.final
 class CompositeConfig(_message.Message):
@@ -640,6 +884,9 @@ class CompositeConfig(_message.Message):
     SURFACES_FIELD_NUMBER: _builtins.int
     SENSOR_RANGE_FIELD_NUMBER: _builtins.int
     MAX_DT_FIELD_NUMBER: _builtins.int
+    CONTROL_PERIOD_FIELD_NUMBER: _builtins.int
+    YAW_MODE_FIELD_NUMBER: _builtins.int
+    BANDWIDTHS_FIELD_NUMBER: _builtins.int
     KINEMATICS_FIELD_NUMBER: _builtins.int
     OBSERVER_FIELD_NUMBER: _builtins.int
     RBF_FIELD_NUMBER: _builtins.int
@@ -649,10 +896,15 @@ class CompositeConfig(_message.Message):
     TRACKING_FIELD_NUMBER: _builtins.int
     EFFECTIVENESS_FIELD_NUMBER: _builtins.int
     max_dt: _builtins.float
+    control_period: _builtins.float
+    """Nominal control period, s: the step the gains are derived and checked for."""
+    yaw_mode: Global___YawMode.ValueType
     @_builtins.property
     def surfaces(self) -> Global___SurfaceLimits: ...
     @_builtins.property
     def sensor_range(self) -> Global___SensorRange: ...
+    @_builtins.property
+    def bandwidths(self) -> Global___CompositeBandwidths: ...
     @_builtins.property
     def kinematics(self) -> Global___KinematicsConfig: ...
     @_builtins.property
@@ -675,6 +927,9 @@ class CompositeConfig(_message.Message):
         surfaces: Global___SurfaceLimits | None = ...,
         sensor_range: Global___SensorRange | None = ...,
         max_dt: _builtins.float | None = ...,
+        control_period: _builtins.float | None = ...,
+        yaw_mode: Global___YawMode.ValueType = ...,
+        bandwidths: Global___CompositeBandwidths | None = ...,
         kinematics: Global___KinematicsConfig | None = ...,
         observer: Global___StateObserverConfig | None = ...,
         rbf: Global___RbfConfig | None = ...,
@@ -684,12 +939,17 @@ class CompositeConfig(_message.Message):
         tracking: Global___TrackingConfig | None = ...,
         effectiveness: Global___EffectivenessConfig | None = ...,
     ) -> None: ...
-    _HasFieldArgType: _TypeAlias = _typing.Literal["_max_dt", b"_max_dt", "auxiliary", b"auxiliary", "disturbance", b"disturbance", "effectiveness", b"effectiveness", "fault", b"fault", "kinematics", b"kinematics", "max_dt", b"max_dt", "observer", b"observer", "rbf", b"rbf", "sensor_range", b"sensor_range", "surfaces", b"surfaces", "tracking", b"tracking"]  # noqa: Y015
+    _HasFieldArgType: _TypeAlias = _typing.Literal["_control_period", b"_control_period", "_max_dt", b"_max_dt", "auxiliary", b"auxiliary", "bandwidths", b"bandwidths", "control_period", b"control_period", "disturbance", b"disturbance", "effectiveness", b"effectiveness", "fault", b"fault", "kinematics", b"kinematics", "max_dt", b"max_dt", "observer", b"observer", "rbf", b"rbf", "sensor_range", b"sensor_range", "surfaces", b"surfaces", "tracking", b"tracking"]  # noqa: Y015
     def HasField(self, field_name: _HasFieldArgType) -> _builtins.bool: ...
-    _ClearFieldArgType: _TypeAlias = _typing.Literal["_max_dt", b"_max_dt", "auxiliary", b"auxiliary", "disturbance", b"disturbance", "effectiveness", b"effectiveness", "fault", b"fault", "kinematics", b"kinematics", "max_dt", b"max_dt", "observer", b"observer", "rbf", b"rbf", "sensor_range", b"sensor_range", "surfaces", b"surfaces", "tracking", b"tracking"]  # noqa: Y015
+    _ClearFieldArgType: _TypeAlias = _typing.Literal["_control_period", b"_control_period", "_max_dt", b"_max_dt", "auxiliary", b"auxiliary", "bandwidths", b"bandwidths", "control_period", b"control_period", "disturbance", b"disturbance", "effectiveness", b"effectiveness", "fault", b"fault", "kinematics", b"kinematics", "max_dt", b"max_dt", "observer", b"observer", "rbf", b"rbf", "sensor_range", b"sensor_range", "surfaces", b"surfaces", "tracking", b"tracking", "yaw_mode", b"yaw_mode"]  # noqa: Y015
     def ClearField(self, field_name: _ClearFieldArgType) -> None: ...
+    _WhichOneofReturnType__control_period: _TypeAlias = _typing.Literal["control_period"]  # noqa: Y015
+    _WhichOneofArgType__control_period: _TypeAlias = _typing.Literal["_control_period", b"_control_period"]  # noqa: Y015
     _WhichOneofReturnType__max_dt: _TypeAlias = _typing.Literal["max_dt"]  # noqa: Y015
     _WhichOneofArgType__max_dt: _TypeAlias = _typing.Literal["_max_dt", b"_max_dt"]  # noqa: Y015
+    @_typing.overload
+    def WhichOneof(self, oneof_group: _WhichOneofArgType__control_period) -> _WhichOneofReturnType__control_period | None: ...
+    @_typing.overload
     def WhichOneof(self, oneof_group: _WhichOneofArgType__max_dt) -> _WhichOneofReturnType__max_dt | None: ...
 
 Global___CompositeConfig: _TypeAlias = CompositeConfig  # noqa: Y015
@@ -707,9 +967,14 @@ class BacksteppingConfig(_message.Message):
     EFFECTIVENESS_FIELD_NUMBER: _builtins.int
     TRIM_AIRSPEED_FIELD_NUMBER: _builtins.int
     DERIVATIVE_FILTER_BANDWIDTH_FIELD_NUMBER: _builtins.int
+    CONTROL_PERIOD_FIELD_NUMBER: _builtins.int
+    YAW_MODE_FIELD_NUMBER: _builtins.int
     max_dt: _builtins.float
     trim_airspeed: _builtins.float
     derivative_filter_bandwidth: _builtins.float
+    control_period: _builtins.float
+    """Nominal control period, s."""
+    yaw_mode: Global___YawMode.ValueType
     @_builtins.property
     def surfaces(self) -> Global___SurfaceLimits: ...
     @_builtins.property
@@ -728,17 +993,23 @@ class BacksteppingConfig(_message.Message):
         effectiveness: Global___EffectivenessMatrix | None = ...,
         trim_airspeed: _builtins.float | None = ...,
         derivative_filter_bandwidth: _builtins.float | None = ...,
+        control_period: _builtins.float | None = ...,
+        yaw_mode: Global___YawMode.ValueType = ...,
     ) -> None: ...
-    _HasFieldArgType: _TypeAlias = _typing.Literal["_derivative_filter_bandwidth", b"_derivative_filter_bandwidth", "_max_dt", b"_max_dt", "_trim_airspeed", b"_trim_airspeed", "derivative_filter_bandwidth", b"derivative_filter_bandwidth", "effectiveness", b"effectiveness", "ke1", b"ke1", "ke2", b"ke2", "max_dt", b"max_dt", "surfaces", b"surfaces", "trim_airspeed", b"trim_airspeed"]  # noqa: Y015
+    _HasFieldArgType: _TypeAlias = _typing.Literal["_control_period", b"_control_period", "_derivative_filter_bandwidth", b"_derivative_filter_bandwidth", "_max_dt", b"_max_dt", "_trim_airspeed", b"_trim_airspeed", "control_period", b"control_period", "derivative_filter_bandwidth", b"derivative_filter_bandwidth", "effectiveness", b"effectiveness", "ke1", b"ke1", "ke2", b"ke2", "max_dt", b"max_dt", "surfaces", b"surfaces", "trim_airspeed", b"trim_airspeed"]  # noqa: Y015
     def HasField(self, field_name: _HasFieldArgType) -> _builtins.bool: ...
-    _ClearFieldArgType: _TypeAlias = _typing.Literal["_derivative_filter_bandwidth", b"_derivative_filter_bandwidth", "_max_dt", b"_max_dt", "_trim_airspeed", b"_trim_airspeed", "derivative_filter_bandwidth", b"derivative_filter_bandwidth", "effectiveness", b"effectiveness", "ke1", b"ke1", "ke2", b"ke2", "max_dt", b"max_dt", "surfaces", b"surfaces", "trim_airspeed", b"trim_airspeed"]  # noqa: Y015
+    _ClearFieldArgType: _TypeAlias = _typing.Literal["_control_period", b"_control_period", "_derivative_filter_bandwidth", b"_derivative_filter_bandwidth", "_max_dt", b"_max_dt", "_trim_airspeed", b"_trim_airspeed", "control_period", b"control_period", "derivative_filter_bandwidth", b"derivative_filter_bandwidth", "effectiveness", b"effectiveness", "ke1", b"ke1", "ke2", b"ke2", "max_dt", b"max_dt", "surfaces", b"surfaces", "trim_airspeed", b"trim_airspeed", "yaw_mode", b"yaw_mode"]  # noqa: Y015
     def ClearField(self, field_name: _ClearFieldArgType) -> None: ...
+    _WhichOneofReturnType__control_period: _TypeAlias = _typing.Literal["control_period"]  # noqa: Y015
+    _WhichOneofArgType__control_period: _TypeAlias = _typing.Literal["_control_period", b"_control_period"]  # noqa: Y015
     _WhichOneofReturnType__derivative_filter_bandwidth: _TypeAlias = _typing.Literal["derivative_filter_bandwidth"]  # noqa: Y015
     _WhichOneofArgType__derivative_filter_bandwidth: _TypeAlias = _typing.Literal["_derivative_filter_bandwidth", b"_derivative_filter_bandwidth"]  # noqa: Y015
     _WhichOneofReturnType__max_dt: _TypeAlias = _typing.Literal["max_dt"]  # noqa: Y015
     _WhichOneofArgType__max_dt: _TypeAlias = _typing.Literal["_max_dt", b"_max_dt"]  # noqa: Y015
     _WhichOneofReturnType__trim_airspeed: _TypeAlias = _typing.Literal["trim_airspeed"]  # noqa: Y015
     _WhichOneofArgType__trim_airspeed: _TypeAlias = _typing.Literal["_trim_airspeed", b"_trim_airspeed"]  # noqa: Y015
+    @_typing.overload
+    def WhichOneof(self, oneof_group: _WhichOneofArgType__control_period) -> _WhichOneofReturnType__control_period | None: ...
     @_typing.overload
     def WhichOneof(self, oneof_group: _WhichOneofArgType__derivative_filter_bandwidth) -> _WhichOneofReturnType__derivative_filter_bandwidth | None: ...
     @_typing.overload
@@ -811,6 +1082,8 @@ class CascadeConfig(_message.Message):
     DERIVATIVE_FILTER_BANDWIDTH_FIELD_NUMBER: _builtins.int
     CONTROL_SIGNS_FIELD_NUMBER: _builtins.int
     YAW_TIME_CONSTANT_FIELD_NUMBER: _builtins.int
+    CONTROL_PERIOD_FIELD_NUMBER: _builtins.int
+    YAW_MODE_FIELD_NUMBER: _builtins.int
     max_dt: _builtins.float
     roll_time_constant: _builtins.float
     pitch_time_constant: _builtins.float
@@ -818,6 +1091,10 @@ class CascadeConfig(_message.Message):
     derivative_filter_bandwidth: _builtins.float
     yaw_time_constant: _builtins.float
     """Heading-hold time constant, s; 0 coordinates turns but holds no heading (PX4)."""
+    control_period: _builtins.float
+    """Nominal control period, s."""
+    yaw_mode: Global___YawMode.ValueType
+    """What the heading hold tracks."""
     @_builtins.property
     def surfaces(self) -> Global___SurfaceLimits: ...
     @_builtins.property
@@ -849,11 +1126,15 @@ class CascadeConfig(_message.Message):
         derivative_filter_bandwidth: _builtins.float | None = ...,
         control_signs: Global___Axes | None = ...,
         yaw_time_constant: _builtins.float | None = ...,
+        control_period: _builtins.float | None = ...,
+        yaw_mode: Global___YawMode.ValueType = ...,
     ) -> None: ...
-    _HasFieldArgType: _TypeAlias = _typing.Literal["_derivative_filter_bandwidth", b"_derivative_filter_bandwidth", "_max_dt", b"_max_dt", "_pitch_time_constant", b"_pitch_time_constant", "_roll_time_constant", b"_roll_time_constant", "_trim_airspeed", b"_trim_airspeed", "_yaw_time_constant", b"_yaw_time_constant", "control_signs", b"control_signs", "derivative_filter_bandwidth", b"derivative_filter_bandwidth", "max_dt", b"max_dt", "max_rates", b"max_rates", "pitch", b"pitch", "pitch_time_constant", b"pitch_time_constant", "roll", b"roll", "roll_time_constant", b"roll_time_constant", "surfaces", b"surfaces", "trim_airspeed", b"trim_airspeed", "yaw", b"yaw", "yaw_time_constant", b"yaw_time_constant"]  # noqa: Y015
+    _HasFieldArgType: _TypeAlias = _typing.Literal["_control_period", b"_control_period", "_derivative_filter_bandwidth", b"_derivative_filter_bandwidth", "_max_dt", b"_max_dt", "_pitch_time_constant", b"_pitch_time_constant", "_roll_time_constant", b"_roll_time_constant", "_trim_airspeed", b"_trim_airspeed", "_yaw_time_constant", b"_yaw_time_constant", "control_period", b"control_period", "control_signs", b"control_signs", "derivative_filter_bandwidth", b"derivative_filter_bandwidth", "max_dt", b"max_dt", "max_rates", b"max_rates", "pitch", b"pitch", "pitch_time_constant", b"pitch_time_constant", "roll", b"roll", "roll_time_constant", b"roll_time_constant", "surfaces", b"surfaces", "trim_airspeed", b"trim_airspeed", "yaw", b"yaw", "yaw_time_constant", b"yaw_time_constant"]  # noqa: Y015
     def HasField(self, field_name: _HasFieldArgType) -> _builtins.bool: ...
-    _ClearFieldArgType: _TypeAlias = _typing.Literal["_derivative_filter_bandwidth", b"_derivative_filter_bandwidth", "_max_dt", b"_max_dt", "_pitch_time_constant", b"_pitch_time_constant", "_roll_time_constant", b"_roll_time_constant", "_trim_airspeed", b"_trim_airspeed", "_yaw_time_constant", b"_yaw_time_constant", "control_signs", b"control_signs", "derivative_filter_bandwidth", b"derivative_filter_bandwidth", "max_dt", b"max_dt", "max_rates", b"max_rates", "pitch", b"pitch", "pitch_time_constant", b"pitch_time_constant", "roll", b"roll", "roll_time_constant", b"roll_time_constant", "surfaces", b"surfaces", "trim_airspeed", b"trim_airspeed", "yaw", b"yaw", "yaw_time_constant", b"yaw_time_constant"]  # noqa: Y015
+    _ClearFieldArgType: _TypeAlias = _typing.Literal["_control_period", b"_control_period", "_derivative_filter_bandwidth", b"_derivative_filter_bandwidth", "_max_dt", b"_max_dt", "_pitch_time_constant", b"_pitch_time_constant", "_roll_time_constant", b"_roll_time_constant", "_trim_airspeed", b"_trim_airspeed", "_yaw_time_constant", b"_yaw_time_constant", "control_period", b"control_period", "control_signs", b"control_signs", "derivative_filter_bandwidth", b"derivative_filter_bandwidth", "max_dt", b"max_dt", "max_rates", b"max_rates", "pitch", b"pitch", "pitch_time_constant", b"pitch_time_constant", "roll", b"roll", "roll_time_constant", b"roll_time_constant", "surfaces", b"surfaces", "trim_airspeed", b"trim_airspeed", "yaw", b"yaw", "yaw_mode", b"yaw_mode", "yaw_time_constant", b"yaw_time_constant"]  # noqa: Y015
     def ClearField(self, field_name: _ClearFieldArgType) -> None: ...
+    _WhichOneofReturnType__control_period: _TypeAlias = _typing.Literal["control_period"]  # noqa: Y015
+    _WhichOneofArgType__control_period: _TypeAlias = _typing.Literal["_control_period", b"_control_period"]  # noqa: Y015
     _WhichOneofReturnType__derivative_filter_bandwidth: _TypeAlias = _typing.Literal["derivative_filter_bandwidth"]  # noqa: Y015
     _WhichOneofArgType__derivative_filter_bandwidth: _TypeAlias = _typing.Literal["_derivative_filter_bandwidth", b"_derivative_filter_bandwidth"]  # noqa: Y015
     _WhichOneofReturnType__max_dt: _TypeAlias = _typing.Literal["max_dt"]  # noqa: Y015
@@ -866,6 +1147,8 @@ class CascadeConfig(_message.Message):
     _WhichOneofArgType__trim_airspeed: _TypeAlias = _typing.Literal["_trim_airspeed", b"_trim_airspeed"]  # noqa: Y015
     _WhichOneofReturnType__yaw_time_constant: _TypeAlias = _typing.Literal["yaw_time_constant"]  # noqa: Y015
     _WhichOneofArgType__yaw_time_constant: _TypeAlias = _typing.Literal["_yaw_time_constant", b"_yaw_time_constant"]  # noqa: Y015
+    @_typing.overload
+    def WhichOneof(self, oneof_group: _WhichOneofArgType__control_period) -> _WhichOneofReturnType__control_period | None: ...
     @_typing.overload
     def WhichOneof(self, oneof_group: _WhichOneofArgType__derivative_filter_bandwidth) -> _WhichOneofReturnType__derivative_filter_bandwidth | None: ...
     @_typing.overload
@@ -912,3 +1195,340 @@ class ControllerConfig(_message.Message):
     def WhichOneof(self, oneof_group: _WhichOneofArgType_kind) -> _WhichOneofReturnType_kind | None: ...
 
 Global___ControllerConfig: _TypeAlias = ControllerConfig  # noqa: Y015
+
+@_typing.final
+class AirframeModel(_message.Message):
+    """The vehicle, as every controller's model of it (the layout of the airframe
+    files in `airframes/`, SI units): the server derives from it the surface
+    limits, trim airspeed and nominal control effectiveness
+    G = J^-1 q S [b Cl_da, 0, b Cl_dr; 0, c Cm_de, 0; b Cn_da, 0, b Cn_dr]
+    of any controller kind, and the gains that come from bandwidths.
+    Every numeric field is required; `surfaces` may be left out (+/-25, +/-25, +/-30 deg).
+    """
+
+    DESCRIPTOR: _descriptor.Descriptor
+
+    NAME_FIELD_NUMBER: _builtins.int
+    SOURCE_FIELD_NUMBER: _builtins.int
+    INERTIA_FIELD_NUMBER: _builtins.int
+    GEOMETRY_FIELD_NUMBER: _builtins.int
+    ATMOSPHERE_FIELD_NUMBER: _builtins.int
+    TRIM_FIELD_NUMBER: _builtins.int
+    MOMENTS_FIELD_NUMBER: _builtins.int
+    SURFACES_FIELD_NUMBER: _builtins.int
+    name: _builtins.str
+    source: _builtins.str
+    """Where the numbers come from."""
+    @_builtins.property
+    def inertia(self) -> Global___AirframeInertia: ...
+    @_builtins.property
+    def geometry(self) -> Global___AirframeGeometry: ...
+    @_builtins.property
+    def atmosphere(self) -> Global___AirframeAtmosphere: ...
+    @_builtins.property
+    def trim(self) -> Global___AirframeTrim: ...
+    @_builtins.property
+    def moments(self) -> Global___MomentCoefficients: ...
+    @_builtins.property
+    def surfaces(self) -> Global___SurfaceLimits: ...
+    def __init__(
+        self,
+        *,
+        name: _builtins.str = ...,
+        source: _builtins.str = ...,
+        inertia: Global___AirframeInertia | None = ...,
+        geometry: Global___AirframeGeometry | None = ...,
+        atmosphere: Global___AirframeAtmosphere | None = ...,
+        trim: Global___AirframeTrim | None = ...,
+        moments: Global___MomentCoefficients | None = ...,
+        surfaces: Global___SurfaceLimits | None = ...,
+    ) -> None: ...
+    _HasFieldArgType: _TypeAlias = _typing.Literal["atmosphere", b"atmosphere", "geometry", b"geometry", "inertia", b"inertia", "moments", b"moments", "surfaces", b"surfaces", "trim", b"trim"]  # noqa: Y015
+    def HasField(self, field_name: _HasFieldArgType) -> _builtins.bool: ...
+    _ClearFieldArgType: _TypeAlias = _typing.Literal["atmosphere", b"atmosphere", "geometry", b"geometry", "inertia", b"inertia", "moments", b"moments", "name", b"name", "source", b"source", "surfaces", b"surfaces", "trim", b"trim"]  # noqa: Y015
+    def ClearField(self, field_name: _ClearFieldArgType) -> None: ...
+    def WhichOneof(self, oneof_group: _Never) -> None: ...
+
+Global___AirframeModel: _TypeAlias = AirframeModel  # noqa: Y015
+
+@_typing.final
+class AirframeInertia(_message.Message):
+    """kg and kg m^2; the inertia matrix is [[jx, 0, -jxz], [0, jy, 0], [-jxz, 0, jz]]."""
+
+    DESCRIPTOR: _descriptor.Descriptor
+
+    MASS_FIELD_NUMBER: _builtins.int
+    JX_FIELD_NUMBER: _builtins.int
+    JY_FIELD_NUMBER: _builtins.int
+    JZ_FIELD_NUMBER: _builtins.int
+    JXZ_FIELD_NUMBER: _builtins.int
+    mass: _builtins.float
+    jx: _builtins.float
+    jy: _builtins.float
+    jz: _builtins.float
+    jxz: _builtins.float
+    def __init__(
+        self,
+        *,
+        mass: _builtins.float | None = ...,
+        jx: _builtins.float | None = ...,
+        jy: _builtins.float | None = ...,
+        jz: _builtins.float | None = ...,
+        jxz: _builtins.float | None = ...,
+    ) -> None: ...
+    _HasFieldArgType: _TypeAlias = _typing.Literal["_jx", b"_jx", "_jxz", b"_jxz", "_jy", b"_jy", "_jz", b"_jz", "_mass", b"_mass", "jx", b"jx", "jxz", b"jxz", "jy", b"jy", "jz", b"jz", "mass", b"mass"]  # noqa: Y015
+    def HasField(self, field_name: _HasFieldArgType) -> _builtins.bool: ...
+    _ClearFieldArgType: _TypeAlias = _typing.Literal["_jx", b"_jx", "_jxz", b"_jxz", "_jy", b"_jy", "_jz", b"_jz", "_mass", b"_mass", "jx", b"jx", "jxz", b"jxz", "jy", b"jy", "jz", b"jz", "mass", b"mass"]  # noqa: Y015
+    def ClearField(self, field_name: _ClearFieldArgType) -> None: ...
+    _WhichOneofReturnType__jx: _TypeAlias = _typing.Literal["jx"]  # noqa: Y015
+    _WhichOneofArgType__jx: _TypeAlias = _typing.Literal["_jx", b"_jx"]  # noqa: Y015
+    _WhichOneofReturnType__jxz: _TypeAlias = _typing.Literal["jxz"]  # noqa: Y015
+    _WhichOneofArgType__jxz: _TypeAlias = _typing.Literal["_jxz", b"_jxz"]  # noqa: Y015
+    _WhichOneofReturnType__jy: _TypeAlias = _typing.Literal["jy"]  # noqa: Y015
+    _WhichOneofArgType__jy: _TypeAlias = _typing.Literal["_jy", b"_jy"]  # noqa: Y015
+    _WhichOneofReturnType__jz: _TypeAlias = _typing.Literal["jz"]  # noqa: Y015
+    _WhichOneofArgType__jz: _TypeAlias = _typing.Literal["_jz", b"_jz"]  # noqa: Y015
+    _WhichOneofReturnType__mass: _TypeAlias = _typing.Literal["mass"]  # noqa: Y015
+    _WhichOneofArgType__mass: _TypeAlias = _typing.Literal["_mass", b"_mass"]  # noqa: Y015
+    @_typing.overload
+    def WhichOneof(self, oneof_group: _WhichOneofArgType__jx) -> _WhichOneofReturnType__jx | None: ...
+    @_typing.overload
+    def WhichOneof(self, oneof_group: _WhichOneofArgType__jxz) -> _WhichOneofReturnType__jxz | None: ...
+    @_typing.overload
+    def WhichOneof(self, oneof_group: _WhichOneofArgType__jy) -> _WhichOneofReturnType__jy | None: ...
+    @_typing.overload
+    def WhichOneof(self, oneof_group: _WhichOneofArgType__jz) -> _WhichOneofReturnType__jz | None: ...
+    @_typing.overload
+    def WhichOneof(self, oneof_group: _WhichOneofArgType__mass) -> _WhichOneofReturnType__mass | None: ...
+
+Global___AirframeInertia: _TypeAlias = AirframeInertia  # noqa: Y015
+
+@_typing.final
+class AirframeGeometry(_message.Message):
+    """Wing area (m^2), span and mean chord (m)."""
+
+    DESCRIPTOR: _descriptor.Descriptor
+
+    S_FIELD_NUMBER: _builtins.int
+    B_FIELD_NUMBER: _builtins.int
+    C_FIELD_NUMBER: _builtins.int
+    s: _builtins.float
+    b: _builtins.float
+    c: _builtins.float
+    def __init__(
+        self,
+        *,
+        s: _builtins.float | None = ...,
+        b: _builtins.float | None = ...,
+        c: _builtins.float | None = ...,
+    ) -> None: ...
+    _HasFieldArgType: _TypeAlias = _typing.Literal["_b", b"_b", "_c", b"_c", "_s", b"_s", "b", b"b", "c", b"c", "s", b"s"]  # noqa: Y015
+    def HasField(self, field_name: _HasFieldArgType) -> _builtins.bool: ...
+    _ClearFieldArgType: _TypeAlias = _typing.Literal["_b", b"_b", "_c", b"_c", "_s", b"_s", "b", b"b", "c", b"c", "s", b"s"]  # noqa: Y015
+    def ClearField(self, field_name: _ClearFieldArgType) -> None: ...
+    _WhichOneofReturnType__b: _TypeAlias = _typing.Literal["b"]  # noqa: Y015
+    _WhichOneofArgType__b: _TypeAlias = _typing.Literal["_b", b"_b"]  # noqa: Y015
+    _WhichOneofReturnType__c: _TypeAlias = _typing.Literal["c"]  # noqa: Y015
+    _WhichOneofArgType__c: _TypeAlias = _typing.Literal["_c", b"_c"]  # noqa: Y015
+    _WhichOneofReturnType__s: _TypeAlias = _typing.Literal["s"]  # noqa: Y015
+    _WhichOneofArgType__s: _TypeAlias = _typing.Literal["_s", b"_s"]  # noqa: Y015
+    @_typing.overload
+    def WhichOneof(self, oneof_group: _WhichOneofArgType__b) -> _WhichOneofReturnType__b | None: ...
+    @_typing.overload
+    def WhichOneof(self, oneof_group: _WhichOneofArgType__c) -> _WhichOneofReturnType__c | None: ...
+    @_typing.overload
+    def WhichOneof(self, oneof_group: _WhichOneofArgType__s) -> _WhichOneofReturnType__s | None: ...
+
+Global___AirframeGeometry: _TypeAlias = AirframeGeometry  # noqa: Y015
+
+@_typing.final
+class AirframeAtmosphere(_message.Message):
+    DESCRIPTOR: _descriptor.Descriptor
+
+    RHO_FIELD_NUMBER: _builtins.int
+    rho: _builtins.float
+    """Air density, kg/m^3."""
+    def __init__(
+        self,
+        *,
+        rho: _builtins.float | None = ...,
+    ) -> None: ...
+    _HasFieldArgType: _TypeAlias = _typing.Literal["_rho", b"_rho", "rho", b"rho"]  # noqa: Y015
+    def HasField(self, field_name: _HasFieldArgType) -> _builtins.bool: ...
+    _ClearFieldArgType: _TypeAlias = _typing.Literal["_rho", b"_rho", "rho", b"rho"]  # noqa: Y015
+    def ClearField(self, field_name: _ClearFieldArgType) -> None: ...
+    _WhichOneofReturnType__rho: _TypeAlias = _typing.Literal["rho"]  # noqa: Y015
+    _WhichOneofArgType__rho: _TypeAlias = _typing.Literal["_rho", b"_rho"]  # noqa: Y015
+    def WhichOneof(self, oneof_group: _WhichOneofArgType__rho) -> _WhichOneofReturnType__rho | None: ...
+
+Global___AirframeAtmosphere: _TypeAlias = AirframeAtmosphere  # noqa: Y015
+
+@_typing.final
+class AirframeTrim(_message.Message):
+    """Level trim: airspeed (m/s), angle of attack and pitch (rad)."""
+
+    DESCRIPTOR: _descriptor.Descriptor
+
+    AIRSPEED_FIELD_NUMBER: _builtins.int
+    ALPHA_FIELD_NUMBER: _builtins.int
+    THETA_FIELD_NUMBER: _builtins.int
+    airspeed: _builtins.float
+    alpha: _builtins.float
+    theta: _builtins.float
+    def __init__(
+        self,
+        *,
+        airspeed: _builtins.float | None = ...,
+        alpha: _builtins.float | None = ...,
+        theta: _builtins.float | None = ...,
+    ) -> None: ...
+    _HasFieldArgType: _TypeAlias = _typing.Literal["_airspeed", b"_airspeed", "_alpha", b"_alpha", "_theta", b"_theta", "airspeed", b"airspeed", "alpha", b"alpha", "theta", b"theta"]  # noqa: Y015
+    def HasField(self, field_name: _HasFieldArgType) -> _builtins.bool: ...
+    _ClearFieldArgType: _TypeAlias = _typing.Literal["_airspeed", b"_airspeed", "_alpha", b"_alpha", "_theta", b"_theta", "airspeed", b"airspeed", "alpha", b"alpha", "theta", b"theta"]  # noqa: Y015
+    def ClearField(self, field_name: _ClearFieldArgType) -> None: ...
+    _WhichOneofReturnType__airspeed: _TypeAlias = _typing.Literal["airspeed"]  # noqa: Y015
+    _WhichOneofArgType__airspeed: _TypeAlias = _typing.Literal["_airspeed", b"_airspeed"]  # noqa: Y015
+    _WhichOneofReturnType__alpha: _TypeAlias = _typing.Literal["alpha"]  # noqa: Y015
+    _WhichOneofArgType__alpha: _TypeAlias = _typing.Literal["_alpha", b"_alpha"]  # noqa: Y015
+    _WhichOneofReturnType__theta: _TypeAlias = _typing.Literal["theta"]  # noqa: Y015
+    _WhichOneofArgType__theta: _TypeAlias = _typing.Literal["_theta", b"_theta"]  # noqa: Y015
+    @_typing.overload
+    def WhichOneof(self, oneof_group: _WhichOneofArgType__airspeed) -> _WhichOneofReturnType__airspeed | None: ...
+    @_typing.overload
+    def WhichOneof(self, oneof_group: _WhichOneofArgType__alpha) -> _WhichOneofReturnType__alpha | None: ...
+    @_typing.overload
+    def WhichOneof(self, oneof_group: _WhichOneofArgType__theta) -> _WhichOneofReturnType__theta | None: ...
+
+Global___AirframeTrim: _TypeAlias = AirframeTrim  # noqa: Y015
+
+@_typing.final
+class MomentCoefficients(_message.Message):
+    """Beard and McLain's non-dimensional moment coefficients (per rad; rates
+    normalised by b / 2V for roll and yaw, c / 2V for pitch); the airframe
+    files' C_l_0 is c_l_0 here.
+    """
+
+    DESCRIPTOR: _descriptor.Descriptor
+
+    C_L_0_FIELD_NUMBER: _builtins.int
+    C_L_BETA_FIELD_NUMBER: _builtins.int
+    C_L_P_FIELD_NUMBER: _builtins.int
+    C_L_R_FIELD_NUMBER: _builtins.int
+    C_L_DELTA_A_FIELD_NUMBER: _builtins.int
+    C_L_DELTA_R_FIELD_NUMBER: _builtins.int
+    C_M_0_FIELD_NUMBER: _builtins.int
+    C_M_ALPHA_FIELD_NUMBER: _builtins.int
+    C_M_Q_FIELD_NUMBER: _builtins.int
+    C_M_DELTA_E_FIELD_NUMBER: _builtins.int
+    C_N_0_FIELD_NUMBER: _builtins.int
+    C_N_BETA_FIELD_NUMBER: _builtins.int
+    C_N_P_FIELD_NUMBER: _builtins.int
+    C_N_R_FIELD_NUMBER: _builtins.int
+    C_N_DELTA_A_FIELD_NUMBER: _builtins.int
+    C_N_DELTA_R_FIELD_NUMBER: _builtins.int
+    c_l_0: _builtins.float
+    c_l_beta: _builtins.float
+    c_l_p: _builtins.float
+    c_l_r: _builtins.float
+    c_l_delta_a: _builtins.float
+    c_l_delta_r: _builtins.float
+    c_m_0: _builtins.float
+    c_m_alpha: _builtins.float
+    c_m_q: _builtins.float
+    c_m_delta_e: _builtins.float
+    c_n_0: _builtins.float
+    c_n_beta: _builtins.float
+    c_n_p: _builtins.float
+    c_n_r: _builtins.float
+    c_n_delta_a: _builtins.float
+    c_n_delta_r: _builtins.float
+    def __init__(
+        self,
+        *,
+        c_l_0: _builtins.float | None = ...,
+        c_l_beta: _builtins.float | None = ...,
+        c_l_p: _builtins.float | None = ...,
+        c_l_r: _builtins.float | None = ...,
+        c_l_delta_a: _builtins.float | None = ...,
+        c_l_delta_r: _builtins.float | None = ...,
+        c_m_0: _builtins.float | None = ...,
+        c_m_alpha: _builtins.float | None = ...,
+        c_m_q: _builtins.float | None = ...,
+        c_m_delta_e: _builtins.float | None = ...,
+        c_n_0: _builtins.float | None = ...,
+        c_n_beta: _builtins.float | None = ...,
+        c_n_p: _builtins.float | None = ...,
+        c_n_r: _builtins.float | None = ...,
+        c_n_delta_a: _builtins.float | None = ...,
+        c_n_delta_r: _builtins.float | None = ...,
+    ) -> None: ...
+    _HasFieldArgType: _TypeAlias = _typing.Literal["_c_l_0", b"_c_l_0", "_c_l_beta", b"_c_l_beta", "_c_l_delta_a", b"_c_l_delta_a", "_c_l_delta_r", b"_c_l_delta_r", "_c_l_p", b"_c_l_p", "_c_l_r", b"_c_l_r", "_c_m_0", b"_c_m_0", "_c_m_alpha", b"_c_m_alpha", "_c_m_delta_e", b"_c_m_delta_e", "_c_m_q", b"_c_m_q", "_c_n_0", b"_c_n_0", "_c_n_beta", b"_c_n_beta", "_c_n_delta_a", b"_c_n_delta_a", "_c_n_delta_r", b"_c_n_delta_r", "_c_n_p", b"_c_n_p", "_c_n_r", b"_c_n_r", "c_l_0", b"c_l_0", "c_l_beta", b"c_l_beta", "c_l_delta_a", b"c_l_delta_a", "c_l_delta_r", b"c_l_delta_r", "c_l_p", b"c_l_p", "c_l_r", b"c_l_r", "c_m_0", b"c_m_0", "c_m_alpha", b"c_m_alpha", "c_m_delta_e", b"c_m_delta_e", "c_m_q", b"c_m_q", "c_n_0", b"c_n_0", "c_n_beta", b"c_n_beta", "c_n_delta_a", b"c_n_delta_a", "c_n_delta_r", b"c_n_delta_r", "c_n_p", b"c_n_p", "c_n_r", b"c_n_r"]  # noqa: Y015
+    def HasField(self, field_name: _HasFieldArgType) -> _builtins.bool: ...
+    _ClearFieldArgType: _TypeAlias = _typing.Literal["_c_l_0", b"_c_l_0", "_c_l_beta", b"_c_l_beta", "_c_l_delta_a", b"_c_l_delta_a", "_c_l_delta_r", b"_c_l_delta_r", "_c_l_p", b"_c_l_p", "_c_l_r", b"_c_l_r", "_c_m_0", b"_c_m_0", "_c_m_alpha", b"_c_m_alpha", "_c_m_delta_e", b"_c_m_delta_e", "_c_m_q", b"_c_m_q", "_c_n_0", b"_c_n_0", "_c_n_beta", b"_c_n_beta", "_c_n_delta_a", b"_c_n_delta_a", "_c_n_delta_r", b"_c_n_delta_r", "_c_n_p", b"_c_n_p", "_c_n_r", b"_c_n_r", "c_l_0", b"c_l_0", "c_l_beta", b"c_l_beta", "c_l_delta_a", b"c_l_delta_a", "c_l_delta_r", b"c_l_delta_r", "c_l_p", b"c_l_p", "c_l_r", b"c_l_r", "c_m_0", b"c_m_0", "c_m_alpha", b"c_m_alpha", "c_m_delta_e", b"c_m_delta_e", "c_m_q", b"c_m_q", "c_n_0", b"c_n_0", "c_n_beta", b"c_n_beta", "c_n_delta_a", b"c_n_delta_a", "c_n_delta_r", b"c_n_delta_r", "c_n_p", b"c_n_p", "c_n_r", b"c_n_r"]  # noqa: Y015
+    def ClearField(self, field_name: _ClearFieldArgType) -> None: ...
+    _WhichOneofReturnType__c_l_0: _TypeAlias = _typing.Literal["c_l_0"]  # noqa: Y015
+    _WhichOneofArgType__c_l_0: _TypeAlias = _typing.Literal["_c_l_0", b"_c_l_0"]  # noqa: Y015
+    _WhichOneofReturnType__c_l_beta: _TypeAlias = _typing.Literal["c_l_beta"]  # noqa: Y015
+    _WhichOneofArgType__c_l_beta: _TypeAlias = _typing.Literal["_c_l_beta", b"_c_l_beta"]  # noqa: Y015
+    _WhichOneofReturnType__c_l_delta_a: _TypeAlias = _typing.Literal["c_l_delta_a"]  # noqa: Y015
+    _WhichOneofArgType__c_l_delta_a: _TypeAlias = _typing.Literal["_c_l_delta_a", b"_c_l_delta_a"]  # noqa: Y015
+    _WhichOneofReturnType__c_l_delta_r: _TypeAlias = _typing.Literal["c_l_delta_r"]  # noqa: Y015
+    _WhichOneofArgType__c_l_delta_r: _TypeAlias = _typing.Literal["_c_l_delta_r", b"_c_l_delta_r"]  # noqa: Y015
+    _WhichOneofReturnType__c_l_p: _TypeAlias = _typing.Literal["c_l_p"]  # noqa: Y015
+    _WhichOneofArgType__c_l_p: _TypeAlias = _typing.Literal["_c_l_p", b"_c_l_p"]  # noqa: Y015
+    _WhichOneofReturnType__c_l_r: _TypeAlias = _typing.Literal["c_l_r"]  # noqa: Y015
+    _WhichOneofArgType__c_l_r: _TypeAlias = _typing.Literal["_c_l_r", b"_c_l_r"]  # noqa: Y015
+    _WhichOneofReturnType__c_m_0: _TypeAlias = _typing.Literal["c_m_0"]  # noqa: Y015
+    _WhichOneofArgType__c_m_0: _TypeAlias = _typing.Literal["_c_m_0", b"_c_m_0"]  # noqa: Y015
+    _WhichOneofReturnType__c_m_alpha: _TypeAlias = _typing.Literal["c_m_alpha"]  # noqa: Y015
+    _WhichOneofArgType__c_m_alpha: _TypeAlias = _typing.Literal["_c_m_alpha", b"_c_m_alpha"]  # noqa: Y015
+    _WhichOneofReturnType__c_m_delta_e: _TypeAlias = _typing.Literal["c_m_delta_e"]  # noqa: Y015
+    _WhichOneofArgType__c_m_delta_e: _TypeAlias = _typing.Literal["_c_m_delta_e", b"_c_m_delta_e"]  # noqa: Y015
+    _WhichOneofReturnType__c_m_q: _TypeAlias = _typing.Literal["c_m_q"]  # noqa: Y015
+    _WhichOneofArgType__c_m_q: _TypeAlias = _typing.Literal["_c_m_q", b"_c_m_q"]  # noqa: Y015
+    _WhichOneofReturnType__c_n_0: _TypeAlias = _typing.Literal["c_n_0"]  # noqa: Y015
+    _WhichOneofArgType__c_n_0: _TypeAlias = _typing.Literal["_c_n_0", b"_c_n_0"]  # noqa: Y015
+    _WhichOneofReturnType__c_n_beta: _TypeAlias = _typing.Literal["c_n_beta"]  # noqa: Y015
+    _WhichOneofArgType__c_n_beta: _TypeAlias = _typing.Literal["_c_n_beta", b"_c_n_beta"]  # noqa: Y015
+    _WhichOneofReturnType__c_n_delta_a: _TypeAlias = _typing.Literal["c_n_delta_a"]  # noqa: Y015
+    _WhichOneofArgType__c_n_delta_a: _TypeAlias = _typing.Literal["_c_n_delta_a", b"_c_n_delta_a"]  # noqa: Y015
+    _WhichOneofReturnType__c_n_delta_r: _TypeAlias = _typing.Literal["c_n_delta_r"]  # noqa: Y015
+    _WhichOneofArgType__c_n_delta_r: _TypeAlias = _typing.Literal["_c_n_delta_r", b"_c_n_delta_r"]  # noqa: Y015
+    _WhichOneofReturnType__c_n_p: _TypeAlias = _typing.Literal["c_n_p"]  # noqa: Y015
+    _WhichOneofArgType__c_n_p: _TypeAlias = _typing.Literal["_c_n_p", b"_c_n_p"]  # noqa: Y015
+    _WhichOneofReturnType__c_n_r: _TypeAlias = _typing.Literal["c_n_r"]  # noqa: Y015
+    _WhichOneofArgType__c_n_r: _TypeAlias = _typing.Literal["_c_n_r", b"_c_n_r"]  # noqa: Y015
+    @_typing.overload
+    def WhichOneof(self, oneof_group: _WhichOneofArgType__c_l_0) -> _WhichOneofReturnType__c_l_0 | None: ...
+    @_typing.overload
+    def WhichOneof(self, oneof_group: _WhichOneofArgType__c_l_beta) -> _WhichOneofReturnType__c_l_beta | None: ...
+    @_typing.overload
+    def WhichOneof(self, oneof_group: _WhichOneofArgType__c_l_delta_a) -> _WhichOneofReturnType__c_l_delta_a | None: ...
+    @_typing.overload
+    def WhichOneof(self, oneof_group: _WhichOneofArgType__c_l_delta_r) -> _WhichOneofReturnType__c_l_delta_r | None: ...
+    @_typing.overload
+    def WhichOneof(self, oneof_group: _WhichOneofArgType__c_l_p) -> _WhichOneofReturnType__c_l_p | None: ...
+    @_typing.overload
+    def WhichOneof(self, oneof_group: _WhichOneofArgType__c_l_r) -> _WhichOneofReturnType__c_l_r | None: ...
+    @_typing.overload
+    def WhichOneof(self, oneof_group: _WhichOneofArgType__c_m_0) -> _WhichOneofReturnType__c_m_0 | None: ...
+    @_typing.overload
+    def WhichOneof(self, oneof_group: _WhichOneofArgType__c_m_alpha) -> _WhichOneofReturnType__c_m_alpha | None: ...
+    @_typing.overload
+    def WhichOneof(self, oneof_group: _WhichOneofArgType__c_m_delta_e) -> _WhichOneofReturnType__c_m_delta_e | None: ...
+    @_typing.overload
+    def WhichOneof(self, oneof_group: _WhichOneofArgType__c_m_q) -> _WhichOneofReturnType__c_m_q | None: ...
+    @_typing.overload
+    def WhichOneof(self, oneof_group: _WhichOneofArgType__c_n_0) -> _WhichOneofReturnType__c_n_0 | None: ...
+    @_typing.overload
+    def WhichOneof(self, oneof_group: _WhichOneofArgType__c_n_beta) -> _WhichOneofReturnType__c_n_beta | None: ...
+    @_typing.overload
+    def WhichOneof(self, oneof_group: _WhichOneofArgType__c_n_delta_a) -> _WhichOneofReturnType__c_n_delta_a | None: ...
+    @_typing.overload
+    def WhichOneof(self, oneof_group: _WhichOneofArgType__c_n_delta_r) -> _WhichOneofReturnType__c_n_delta_r | None: ...
+    @_typing.overload
+    def WhichOneof(self, oneof_group: _WhichOneofArgType__c_n_p) -> _WhichOneofReturnType__c_n_p | None: ...
+    @_typing.overload
+    def WhichOneof(self, oneof_group: _WhichOneofArgType__c_n_r) -> _WhichOneofReturnType__c_n_r | None: ...
+
+Global___MomentCoefficients: _TypeAlias = MomentCoefficients  # noqa: Y015

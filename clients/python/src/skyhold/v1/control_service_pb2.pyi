@@ -90,7 +90,7 @@ class _ResponseViewEnumTypeWrapper(_enum_type_wrapper._EnumTypeWrapper[_Response
     RESPONSE_VIEW_COMMANDS: _ResponseView.ValueType  # 2
     """Only what a vehicle needs to fly: session_id, sequence, step_index,
     command, saturated, fault_observable and compute_time_ns. The other
-    fields (unsaturated_command, estimates, tracking_error) are left unset;
+    fields (unsaturated_command, estimates, tracking_error, reference) are left unset;
     the step itself is the same as in the full view.
     """
 
@@ -104,7 +104,7 @@ RESPONSE_VIEW_FULL: ResponseView.ValueType  # 1
 RESPONSE_VIEW_COMMANDS: ResponseView.ValueType  # 2
 """Only what a vehicle needs to fly: session_id, sequence, step_index,
 command, saturated, fault_observable and compute_time_ns. The other
-fields (unsaturated_command, estimates, tracking_error) are left unset;
+fields (unsaturated_command, estimates, tracking_error, reference) are left unset;
 the step itself is the same as in the full view.
 """
 Global___ResponseView: _TypeAlias = ResponseView  # noqa: Y015
@@ -174,6 +174,7 @@ class CreateSessionRequest(_message.Message):
     KIND_FIELD_NUMBER: _builtins.int
     PRESET_FIELD_NUMBER: _builtins.int
     CONFIG_FIELD_NUMBER: _builtins.int
+    AIRFRAME_FIELD_NUMBER: _builtins.int
     session_id: _builtins.str
     """1 to 128 characters of [A-Za-z0-9._~-]; empty lets the server choose one."""
     kind: Global___ControllerKind.ValueType
@@ -185,6 +186,13 @@ class CreateSessionRequest(_message.Message):
     def config(self) -> _config_pb2.ControllerConfig:
         """Overrides of the preset; any field may be left out."""
 
+    @_builtins.property
+    def airframe(self) -> _config_pb2.AirframeModel:
+        """The vehicle: when set, the preset is first described this airframe (its
+        surface limits, trim airspeed, nominal control effectiveness) and its
+        gains derived for it; `config` then overrides any of that.
+        """
+
     def __init__(
         self,
         *,
@@ -192,10 +200,11 @@ class CreateSessionRequest(_message.Message):
         kind: Global___ControllerKind.ValueType = ...,
         preset: _builtins.str = ...,
         config: _config_pb2.ControllerConfig | None = ...,
+        airframe: _config_pb2.AirframeModel | None = ...,
     ) -> None: ...
-    _HasFieldArgType: _TypeAlias = _typing.Literal["config", b"config"]  # noqa: Y015
+    _HasFieldArgType: _TypeAlias = _typing.Literal["airframe", b"airframe", "config", b"config"]  # noqa: Y015
     def HasField(self, field_name: _HasFieldArgType) -> _builtins.bool: ...
-    _ClearFieldArgType: _TypeAlias = _typing.Literal["config", b"config", "kind", b"kind", "preset", b"preset", "session_id", b"session_id"]  # noqa: Y015
+    _ClearFieldArgType: _TypeAlias = _typing.Literal["airframe", b"airframe", "config", b"config", "kind", b"kind", "preset", b"preset", "session_id", b"session_id"]  # noqa: Y015
     def ClearField(self, field_name: _ClearFieldArgType) -> None: ...
     def WhichOneof(self, oneof_group: _Never) -> None: ...
 
@@ -396,6 +405,7 @@ class StepRequest(_message.Message):
     AIRSPEED_FIELD_NUMBER: _builtins.int
     REFERENCE_FIELD_NUMBER: _builtins.int
     REFERENCE_RATES_FIELD_NUMBER: _builtins.int
+    PREVIOUS_SEQUENCE_FIELD_NUMBER: _builtins.int
     session_id: _builtins.str
     sequence: _builtins.int
     """Strictly increasing per session, starting at 1 or above. Re-sending the
@@ -405,6 +415,14 @@ class StepRequest(_message.Message):
     """Time since the previous step, s: positive and at most the session's max_dt."""
     airspeed: _builtins.float
     """True airspeed, m/s, if known; scales the control effectiveness."""
+    previous_sequence: _builtins.int
+    """The last sequence number this client saw the server accept for this
+    session (0: not said, nothing is checked). A server whose session is
+    behind it (restarted from storage that had not committed those steps,
+    or taken over by another replica) answers FAILED_PRECONDITION with type
+    BEHIND instead of stepping: the client re-sends the steps after the
+    session's `last_sequence` (GetSession), then this one.
+    """
     @_builtins.property
     def attitude(self) -> _types_pb2.Attitude:
         """Attitude measurement, rad: possibly faulty and clipped by the sensor range."""
@@ -434,10 +452,11 @@ class StepRequest(_message.Message):
         airspeed: _builtins.float | None = ...,
         reference: _types_pb2.Attitude | None = ...,
         reference_rates: _types_pb2.Attitude | None = ...,
+        previous_sequence: _builtins.int = ...,
     ) -> None: ...
     _HasFieldArgType: _TypeAlias = _typing.Literal["_airspeed", b"_airspeed", "airspeed", b"airspeed", "attitude", b"attitude", "gyro", b"gyro", "reference", b"reference", "reference_rates", b"reference_rates"]  # noqa: Y015
     def HasField(self, field_name: _HasFieldArgType) -> _builtins.bool: ...
-    _ClearFieldArgType: _TypeAlias = _typing.Literal["_airspeed", b"_airspeed", "airspeed", b"airspeed", "attitude", b"attitude", "dt", b"dt", "gyro", b"gyro", "reference", b"reference", "reference_rates", b"reference_rates", "sequence", b"sequence", "session_id", b"session_id"]  # noqa: Y015
+    _ClearFieldArgType: _TypeAlias = _typing.Literal["_airspeed", b"_airspeed", "airspeed", b"airspeed", "attitude", b"attitude", "dt", b"dt", "gyro", b"gyro", "previous_sequence", b"previous_sequence", "reference", b"reference", "reference_rates", b"reference_rates", "sequence", b"sequence", "session_id", b"session_id"]  # noqa: Y015
     def ClearField(self, field_name: _ClearFieldArgType) -> None: ...
     _WhichOneofReturnType__airspeed: _TypeAlias = _typing.Literal["airspeed"]  # noqa: Y015
     _WhichOneofArgType__airspeed: _TypeAlias = _typing.Literal["_airspeed", b"_airspeed"]  # noqa: Y015
@@ -537,6 +556,8 @@ class StepResponse(_message.Message):
     FAULT_OBSERVABLE_FIELD_NUMBER: _builtins.int
     TRACKING_ERROR_FIELD_NUMBER: _builtins.int
     COMPUTE_TIME_NS_FIELD_NUMBER: _builtins.int
+    REFERENCE_FIELD_NUMBER: _builtins.int
+    DURABLE_SEQUENCE_FIELD_NUMBER: _builtins.int
     session_id: _builtins.str
     sequence: _builtins.int
     step_index: _builtins.int
@@ -546,6 +567,15 @@ class StepResponse(_message.Message):
     compute_time_ns: _builtins.int
     """Time the server spent computing this step, ns. The only field that is
     not bit-identical between identical runs.
+    """
+    durable_sequence: _builtins.int
+    """The highest sequence number of this session that the server's state
+    store has committed: a restart or a failover resumes the session at or
+    after it. A client that wants nothing lost keeps the requests it sent
+    after it and re-sends them when the session turns out to be behind.
+    Unset when the server keeps its sessions in memory only (they do not
+    outlive the process, so there is nothing to replay). Not part of the
+    step's answer proper: a retried step reads it anew.
     """
     @_builtins.property
     def command(self) -> _types_pb2.Surfaces:
@@ -563,6 +593,12 @@ class StepResponse(_message.Message):
     def tracking_error(self) -> _types_pb2.Attitude:
         """wrap(attitude estimate - reference), rad."""
 
+    @_builtins.property
+    def reference(self) -> _types_pb2.Attitude:
+        """The reference tracked, rad: the given one, with the turn of the commanded
+        bank added to yaw in the coordinated yaw mode.
+        """
+
     def __init__(
         self,
         *,
@@ -576,12 +612,16 @@ class StepResponse(_message.Message):
         fault_observable: _builtins.bool = ...,
         tracking_error: _types_pb2.Attitude | None = ...,
         compute_time_ns: _builtins.int = ...,
+        reference: _types_pb2.Attitude | None = ...,
+        durable_sequence: _builtins.int | None = ...,
     ) -> None: ...
-    _HasFieldArgType: _TypeAlias = _typing.Literal["command", b"command", "estimates", b"estimates", "saturated", b"saturated", "tracking_error", b"tracking_error", "unsaturated_command", b"unsaturated_command"]  # noqa: Y015
+    _HasFieldArgType: _TypeAlias = _typing.Literal["_durable_sequence", b"_durable_sequence", "command", b"command", "durable_sequence", b"durable_sequence", "estimates", b"estimates", "reference", b"reference", "saturated", b"saturated", "tracking_error", b"tracking_error", "unsaturated_command", b"unsaturated_command"]  # noqa: Y015
     def HasField(self, field_name: _HasFieldArgType) -> _builtins.bool: ...
-    _ClearFieldArgType: _TypeAlias = _typing.Literal["command", b"command", "compute_time_ns", b"compute_time_ns", "estimates", b"estimates", "fault_observable", b"fault_observable", "saturated", b"saturated", "sequence", b"sequence", "session_id", b"session_id", "step_index", b"step_index", "tracking_error", b"tracking_error", "unsaturated_command", b"unsaturated_command"]  # noqa: Y015
+    _ClearFieldArgType: _TypeAlias = _typing.Literal["_durable_sequence", b"_durable_sequence", "command", b"command", "compute_time_ns", b"compute_time_ns", "durable_sequence", b"durable_sequence", "estimates", b"estimates", "fault_observable", b"fault_observable", "reference", b"reference", "saturated", b"saturated", "sequence", b"sequence", "session_id", b"session_id", "step_index", b"step_index", "tracking_error", b"tracking_error", "unsaturated_command", b"unsaturated_command"]  # noqa: Y015
     def ClearField(self, field_name: _ClearFieldArgType) -> None: ...
-    def WhichOneof(self, oneof_group: _Never) -> None: ...
+    _WhichOneofReturnType__durable_sequence: _TypeAlias = _typing.Literal["durable_sequence"]  # noqa: Y015
+    _WhichOneofArgType__durable_sequence: _TypeAlias = _typing.Literal["_durable_sequence", b"_durable_sequence"]  # noqa: Y015
+    def WhichOneof(self, oneof_group: _WhichOneofArgType__durable_sequence) -> _WhichOneofReturnType__durable_sequence | None: ...
 
 Global___StepResponse: _TypeAlias = StepResponse  # noqa: Y015
 
@@ -746,3 +786,138 @@ class StepBatchStreamResponse(_message.Message):
     def WhichOneof(self, oneof_group: _Never) -> None: ...
 
 Global___StepBatchStreamResponse: _TypeAlias = StepBatchStreamResponse  # noqa: Y015
+
+@_typing.final
+class SnapshotSessionRequest(_message.Message):
+    DESCRIPTOR: _descriptor.Descriptor
+
+    SESSION_ID_FIELD_NUMBER: _builtins.int
+    session_id: _builtins.str
+    def __init__(
+        self,
+        *,
+        session_id: _builtins.str = ...,
+    ) -> None: ...
+    _HasFieldArgType: _TypeAlias = _Never  # noqa: Y015
+    def HasField(self, field_name: _HasFieldArgType) -> _builtins.bool: ...
+    _ClearFieldArgType: _TypeAlias = _typing.Literal["session_id", b"session_id"]  # noqa: Y015
+    def ClearField(self, field_name: _ClearFieldArgType) -> None: ...
+    def WhichOneof(self, oneof_group: _Never) -> None: ...
+
+Global___SnapshotSessionRequest: _TypeAlias = SnapshotSessionRequest  # noqa: Y015
+
+@_typing.final
+class SnapshotSessionResponse(_message.Message):
+    DESCRIPTOR: _descriptor.Descriptor
+
+    SNAPSHOT_FIELD_NUMBER: _builtins.int
+    @_builtins.property
+    def snapshot(self) -> Global___SessionSnapshot: ...
+    def __init__(
+        self,
+        *,
+        snapshot: Global___SessionSnapshot | None = ...,
+    ) -> None: ...
+    _HasFieldArgType: _TypeAlias = _typing.Literal["snapshot", b"snapshot"]  # noqa: Y015
+    def HasField(self, field_name: _HasFieldArgType) -> _builtins.bool: ...
+    _ClearFieldArgType: _TypeAlias = _typing.Literal["snapshot", b"snapshot"]  # noqa: Y015
+    def ClearField(self, field_name: _ClearFieldArgType) -> None: ...
+    def WhichOneof(self, oneof_group: _Never) -> None: ...
+
+Global___SnapshotSessionResponse: _TypeAlias = SnapshotSessionResponse  # noqa: Y015
+
+@_typing.final
+class SessionSnapshot(_message.Message):
+    """A whole session, readable without skyhold (every field but `state` is
+    plain protobuf) and restorable by any server that reads `format_version`.
+    """
+
+    DESCRIPTOR: _descriptor.Descriptor
+
+    FORMAT_VERSION_FIELD_NUMBER: _builtins.int
+    SESSION_FIELD_NUMBER: _builtins.int
+    LAST_RESPONSE_FIELD_NUMBER: _builtins.int
+    STATE_FIELD_NUMBER: _builtins.int
+    format_version: _builtins.int
+    """The layout of `state`; a server refuses a version it does not read."""
+    state: _builtins.bytes
+    """The session itself (configuration, every estimate, filter and adaptive
+    weight, the cached answer), encoded and checksummed by the server in
+    the layout `format_version` names. The fields above describe it; a
+    snapshot whose fields disagree with it is refused.
+    """
+    @_builtins.property
+    def session(self) -> Global___SessionInfo:
+        """What GetSession said of the session when it was taken."""
+
+    @_builtins.property
+    def last_response(self) -> Global___StepResponse:
+        """The answer to `session.last_sequence`, which a retry of it gets again;
+        unset before the first step.
+        """
+
+    def __init__(
+        self,
+        *,
+        format_version: _builtins.int = ...,
+        session: Global___SessionInfo | None = ...,
+        last_response: Global___StepResponse | None = ...,
+        state: _builtins.bytes = ...,
+    ) -> None: ...
+    _HasFieldArgType: _TypeAlias = _typing.Literal["last_response", b"last_response", "session", b"session"]  # noqa: Y015
+    def HasField(self, field_name: _HasFieldArgType) -> _builtins.bool: ...
+    _ClearFieldArgType: _TypeAlias = _typing.Literal["format_version", b"format_version", "last_response", b"last_response", "session", b"session", "state", b"state"]  # noqa: Y015
+    def ClearField(self, field_name: _ClearFieldArgType) -> None: ...
+    def WhichOneof(self, oneof_group: _Never) -> None: ...
+
+Global___SessionSnapshot: _TypeAlias = SessionSnapshot  # noqa: Y015
+
+@_typing.final
+class RestoreSessionRequest(_message.Message):
+    DESCRIPTOR: _descriptor.Descriptor
+
+    SNAPSHOT_FIELD_NUMBER: _builtins.int
+    SESSION_ID_FIELD_NUMBER: _builtins.int
+    REPLACE_FIELD_NUMBER: _builtins.int
+    session_id: _builtins.str
+    """The id of the restored session; empty keeps the snapshot's."""
+    replace: _builtins.bool
+    """Replace a session of that id (which the caller may write) instead of
+    failing with ALREADY_EXISTS.
+    """
+    @_builtins.property
+    def snapshot(self) -> Global___SessionSnapshot: ...
+    def __init__(
+        self,
+        *,
+        snapshot: Global___SessionSnapshot | None = ...,
+        session_id: _builtins.str = ...,
+        replace: _builtins.bool = ...,
+    ) -> None: ...
+    _HasFieldArgType: _TypeAlias = _typing.Literal["snapshot", b"snapshot"]  # noqa: Y015
+    def HasField(self, field_name: _HasFieldArgType) -> _builtins.bool: ...
+    _ClearFieldArgType: _TypeAlias = _typing.Literal["replace", b"replace", "session_id", b"session_id", "snapshot", b"snapshot"]  # noqa: Y015
+    def ClearField(self, field_name: _ClearFieldArgType) -> None: ...
+    def WhichOneof(self, oneof_group: _Never) -> None: ...
+
+Global___RestoreSessionRequest: _TypeAlias = RestoreSessionRequest  # noqa: Y015
+
+@_typing.final
+class RestoreSessionResponse(_message.Message):
+    DESCRIPTOR: _descriptor.Descriptor
+
+    SESSION_FIELD_NUMBER: _builtins.int
+    @_builtins.property
+    def session(self) -> Global___SessionInfo: ...
+    def __init__(
+        self,
+        *,
+        session: Global___SessionInfo | None = ...,
+    ) -> None: ...
+    _HasFieldArgType: _TypeAlias = _typing.Literal["session", b"session"]  # noqa: Y015
+    def HasField(self, field_name: _HasFieldArgType) -> _builtins.bool: ...
+    _ClearFieldArgType: _TypeAlias = _typing.Literal["session", b"session"]  # noqa: Y015
+    def ClearField(self, field_name: _ClearFieldArgType) -> None: ...
+    def WhichOneof(self, oneof_group: _Never) -> None: ...
+
+Global___RestoreSessionResponse: _TypeAlias = RestoreSessionResponse  # noqa: Y015

@@ -86,6 +86,16 @@ class ControlServiceStub:
                 request_serializer=skyhold_dot_v1_dot_control__service__pb2.StepBatchStreamRequest.SerializeToString,
                 response_deserializer=skyhold_dot_v1_dot_control__service__pb2.StepBatchStreamResponse.FromString,
                 _registered_method=True)
+        self.SnapshotSession = channel.unary_unary(
+                '/skyhold.v1.ControlService/SnapshotSession',
+                request_serializer=skyhold_dot_v1_dot_control__service__pb2.SnapshotSessionRequest.SerializeToString,
+                response_deserializer=skyhold_dot_v1_dot_control__service__pb2.SnapshotSessionResponse.FromString,
+                _registered_method=True)
+        self.RestoreSession = channel.unary_unary(
+                '/skyhold.v1.ControlService/RestoreSession',
+                request_serializer=skyhold_dot_v1_dot_control__service__pb2.RestoreSessionRequest.SerializeToString,
+                response_deserializer=skyhold_dot_v1_dot_control__service__pb2.RestoreSessionResponse.FromString,
+                _registered_method=True)
 
 
 class ControlServiceServicer:
@@ -161,6 +171,25 @@ class ControlServiceServicer:
         context.set_details('Method not implemented!')
         raise NotImplementedError('Method not implemented!')
 
+    def SnapshotSession(self, request, context):
+        """The whole session as a self-describing, versioned snapshot, to move it to
+        another server (RestoreSession) or to keep it.
+        """
+        context.set_code(grpc.StatusCode.UNIMPLEMENTED)
+        context.set_details('Method not implemented!')
+        raise NotImplementedError('Method not implemented!')
+
+    def RestoreSession(self, request, context):
+        """Creates a session from a snapshot: it answers the next sequence number
+        exactly as the snapshotted session would have (bit-identical steps).
+        ALREADY_EXISTS when the id is taken, unless `replace`; a snapshot that
+        is corrupt or of a format this server does not read is INVALID_ARGUMENT
+        naming the field (`snapshot.format_version`, `snapshot.state`, ...).
+        """
+        context.set_code(grpc.StatusCode.UNIMPLEMENTED)
+        context.set_details('Method not implemented!')
+        raise NotImplementedError('Method not implemented!')
+
 
 def add_ControlServiceServicer_to_server(servicer, server):
     rpc_method_handlers = {
@@ -208,6 +237,16 @@ def add_ControlServiceServicer_to_server(servicer, server):
                     servicer.StepBatchStream,
                     request_deserializer=skyhold_dot_v1_dot_control__service__pb2.StepBatchStreamRequest.FromString,
                     response_serializer=skyhold_dot_v1_dot_control__service__pb2.StepBatchStreamResponse.SerializeToString,
+            ),
+            'SnapshotSession': grpc.unary_unary_rpc_method_handler(
+                    servicer.SnapshotSession,
+                    request_deserializer=skyhold_dot_v1_dot_control__service__pb2.SnapshotSessionRequest.FromString,
+                    response_serializer=skyhold_dot_v1_dot_control__service__pb2.SnapshotSessionResponse.SerializeToString,
+            ),
+            'RestoreSession': grpc.unary_unary_rpc_method_handler(
+                    servicer.RestoreSession,
+                    request_deserializer=skyhold_dot_v1_dot_control__service__pb2.RestoreSessionRequest.FromString,
+                    response_serializer=skyhold_dot_v1_dot_control__service__pb2.RestoreSessionResponse.SerializeToString,
             ),
     }
     generic_handler = grpc.method_handlers_generic_handler(
@@ -460,6 +499,60 @@ class ControlService:
             '/skyhold.v1.ControlService/StepBatchStream',
             skyhold_dot_v1_dot_control__service__pb2.StepBatchStreamRequest.SerializeToString,
             skyhold_dot_v1_dot_control__service__pb2.StepBatchStreamResponse.FromString,
+            options,
+            channel_credentials,
+            insecure,
+            call_credentials,
+            compression,
+            wait_for_ready,
+            timeout,
+            metadata,
+            _registered_method=True)
+
+    @staticmethod
+    def SnapshotSession(request,
+            target,
+            options=(),
+            channel_credentials=None,
+            call_credentials=None,
+            insecure=False,
+            compression=None,
+            wait_for_ready=None,
+            timeout=None,
+            metadata=None):
+        return grpc.experimental.unary_unary(
+            request,
+            target,
+            '/skyhold.v1.ControlService/SnapshotSession',
+            skyhold_dot_v1_dot_control__service__pb2.SnapshotSessionRequest.SerializeToString,
+            skyhold_dot_v1_dot_control__service__pb2.SnapshotSessionResponse.FromString,
+            options,
+            channel_credentials,
+            insecure,
+            call_credentials,
+            compression,
+            wait_for_ready,
+            timeout,
+            metadata,
+            _registered_method=True)
+
+    @staticmethod
+    def RestoreSession(request,
+            target,
+            options=(),
+            channel_credentials=None,
+            call_credentials=None,
+            insecure=False,
+            compression=None,
+            wait_for_ready=None,
+            timeout=None,
+            metadata=None):
+        return grpc.experimental.unary_unary(
+            request,
+            target,
+            '/skyhold.v1.ControlService/RestoreSession',
+            skyhold_dot_v1_dot_control__service__pb2.RestoreSessionRequest.SerializeToString,
+            skyhold_dot_v1_dot_control__service__pb2.RestoreSessionResponse.FromString,
             options,
             channel_credentials,
             insecure,

@@ -59,6 +59,17 @@ class ControlServiceStub:
     """Steps many sessions in one message (a whole formation of a swarm)."""
     StepBatchStream: _grpc.StreamStreamMultiCallable[_control_service_pb2.StepBatchStreamRequest, _control_service_pb2.StepBatchStreamResponse]
     """Lockstep swarm simulation: one batch response per batch request, in order."""
+    SnapshotSession: _grpc.UnaryUnaryMultiCallable[_control_service_pb2.SnapshotSessionRequest, _control_service_pb2.SnapshotSessionResponse]
+    """The whole session as a self-describing, versioned snapshot, to move it to
+    another server (RestoreSession) or to keep it.
+    """
+    RestoreSession: _grpc.UnaryUnaryMultiCallable[_control_service_pb2.RestoreSessionRequest, _control_service_pb2.RestoreSessionResponse]
+    """Creates a session from a snapshot: it answers the next sequence number
+    exactly as the snapshotted session would have (bit-identical steps).
+    ALREADY_EXISTS when the id is taken, unless `replace`; a snapshot that
+    is corrupt or of a format this server does not read is INVALID_ARGUMENT
+    naming the field (`snapshot.format_version`, `snapshot.state`, ...).
+    """
 
 @_typing.type_check_only
 class ControlServiceAsyncStub(ControlServiceStub):
@@ -91,6 +102,17 @@ class ControlServiceAsyncStub(ControlServiceStub):
     """Steps many sessions in one message (a whole formation of a swarm)."""
     StepBatchStream: _aio.StreamStreamMultiCallable[_control_service_pb2.StepBatchStreamRequest, _control_service_pb2.StepBatchStreamResponse]  # type: ignore[assignment]
     """Lockstep swarm simulation: one batch response per batch request, in order."""
+    SnapshotSession: _aio.UnaryUnaryMultiCallable[_control_service_pb2.SnapshotSessionRequest, _control_service_pb2.SnapshotSessionResponse]  # type: ignore[assignment]
+    """The whole session as a self-describing, versioned snapshot, to move it to
+    another server (RestoreSession) or to keep it.
+    """
+    RestoreSession: _aio.UnaryUnaryMultiCallable[_control_service_pb2.RestoreSessionRequest, _control_service_pb2.RestoreSessionResponse]  # type: ignore[assignment]
+    """Creates a session from a snapshot: it answers the next sequence number
+    exactly as the snapshotted session would have (bit-identical steps).
+    ALREADY_EXISTS when the id is taken, unless `replace`; a snapshot that
+    is corrupt or of a format this server does not read is INVALID_ARGUMENT
+    naming the field (`snapshot.format_version`, `snapshot.state`, ...).
+    """
 
 class ControlServiceServicer(metaclass=_abc_1.ABCMeta):
     """Stateful attitude-controller sessions for fixed-wing drones.
@@ -174,5 +196,28 @@ class ControlServiceServicer(metaclass=_abc_1.ABCMeta):
         context: _ServicerContext,
     ) -> _typing.Union[_abc.Iterator[_control_service_pb2.StepBatchStreamResponse], _abc.AsyncIterator[_control_service_pb2.StepBatchStreamResponse]]:
         """Lockstep swarm simulation: one batch response per batch request, in order."""
+
+    @_abc_1.abstractmethod
+    def SnapshotSession(
+        self,
+        request: _control_service_pb2.SnapshotSessionRequest,
+        context: _ServicerContext,
+    ) -> _typing.Union[_control_service_pb2.SnapshotSessionResponse, _abc.Awaitable[_control_service_pb2.SnapshotSessionResponse]]:
+        """The whole session as a self-describing, versioned snapshot, to move it to
+        another server (RestoreSession) or to keep it.
+        """
+
+    @_abc_1.abstractmethod
+    def RestoreSession(
+        self,
+        request: _control_service_pb2.RestoreSessionRequest,
+        context: _ServicerContext,
+    ) -> _typing.Union[_control_service_pb2.RestoreSessionResponse, _abc.Awaitable[_control_service_pb2.RestoreSessionResponse]]:
+        """Creates a session from a snapshot: it answers the next sequence number
+        exactly as the snapshotted session would have (bit-identical steps).
+        ALREADY_EXISTS when the id is taken, unless `replace`; a snapshot that
+        is corrupt or of a format this server does not read is INVALID_ARGUMENT
+        naming the field (`snapshot.format_version`, `snapshot.state`, ...).
+        """
 
 def add_ControlServiceServicer_to_server(servicer: ControlServiceServicer, server: _typing.Union[_grpc.Server, _aio.Server]) -> None: ...

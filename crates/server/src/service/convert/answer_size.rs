@@ -41,8 +41,10 @@ fn widest_record() -> StepRecord {
             },
             fault_observable: true,
             tracking_error: v,
+            reference: v,
         },
         compute_time_ns: u64::MAX,
+        durable_sequence: Some(u64::MAX),
     }
 }
 

@@ -23,9 +23,13 @@ trait Overlay<P> {
 }
 
 /// Mirrors a domain config struct and its proto message: `scalars` are
-/// `optional` proto scalars, `messages` are nested config messages.
+/// `optional` proto scalars, `messages` are nested config messages, `modes`
+/// are yaw-mode enums (unspecified keeps the preset's).
 macro_rules! mirror {
     ($name:ident { $($scalar:ident),* ; $($message:ident),* }) => {
+        mirror!($name { $($scalar),* ; $($message),* ; });
+    };
+    ($name:ident { $($scalar:ident),* ; $($message:ident),* ; $($mode:ident),* }) => {
         impl Overlay<proto::$name> for control::$name {
             #[allow(unused_variables)]
             fn overlay(&mut self, overrides: &proto::$name, path: &str, violations: &mut Vec<FieldViolation>) {
@@ -34,6 +38,13 @@ macro_rules! mirror {
                     if let Some(message) = &overrides.$message {
                         let path = join_path(path, stringify!($message));
                         self.$message.overlay(message, &path, violations);
+                    }
+                )*
+                $(
+                    match yaw_mode_from_proto(overrides.$mode) {
+                        Ok(Some(mode)) => self.$mode = mode,
+                        Ok(None) => {}
+                        Err(what) => violations.push(FieldViolation::new(join_path(path, stringify!($mode)), what)),
                     }
                 )*
             }
@@ -45,10 +56,30 @@ macro_rules! mirror {
                 proto::$name {
                     $( $scalar: Some(self.$scalar), )*
                     $( $message: Some(self.$message.to_proto()), )*
+                    $( $mode: yaw_mode_to_proto(self.$mode) as i32, )*
                 }
             }
         }
     };
+}
+
+/// The domain yaw mode of a proto value; `None` for unspecified.
+fn yaw_mode_from_proto(value: i32) -> Result<Option<control::YawMode>, String> {
+    match proto::YawMode::try_from(value) {
+        Ok(proto::YawMode::Unspecified) => Ok(None),
+        Ok(proto::YawMode::Track) => Ok(Some(control::YawMode::Track)),
+        Ok(proto::YawMode::Coordinated) => Ok(Some(control::YawMode::Coordinated)),
+        Err(_) => Err(format!(
+            "unknown yaw mode {value} (expected YAW_MODE_TRACK or YAW_MODE_COORDINATED)"
+        )),
+    }
+}
+
+fn yaw_mode_to_proto(mode: control::YawMode) -> proto::YawMode {
+    match mode {
+        control::YawMode::Track => proto::YawMode::Track,
+        control::YawMode::Coordinated => proto::YawMode::Coordinated,
+    }
 }
 
 mirror!(Axes { roll, pitch, yaw ; });
@@ -63,24 +94,52 @@ mirror!(RbfConfig {
     gamma1, gamma2, sigma1, sigma2, weight_limit ;
 });
 mirror!(FaultObserverConfig { reference_window ; iota, eta, epsilon, rate });
-mirror!(DisturbanceObserverConfig { kinematic_enabled ; k1, k2 });
+mirror!(DisturbanceObserverConfig { kinematic_enabled ; k1, k2, k2_no_gyro });
 mirror!(AuxiliaryConfig { zeta1_limit, zeta2_limit ; tau1, tau2 });
-mirror!(TrackingConfig { filter_time_constant, reference_filter_bandwidth ; ke1, ke2 });
-mirror!(EffectivenessConfig { trim_airspeed, adaptation_enabled, gamma, min_scale, max_scale ; nominal });
+mirror!(TrackingConfig {
+    filter_time_constant, reference_filter_bandwidth, cancel_injections ;
+    ke1, ke2, cross_coupling, output_bandwidth, output_bandwidth_no_gyro, no_gyro_speed
+});
+mirror!(EffectivenessConfig {
+    trim_airspeed, adaptation_enabled, gamma, min_scale, max_scale, radius, min_singular,
+    forgetting_time, regression_bandwidth, excitation, dead_zone ;
+    nominal
+});
+mirror!(ObserverBandwidth { damping ; bandwidth });
+mirror!(CompositeBandwidths {
+    enabled, model_error, attitude_noise, gyro_noise ;
+    attitude, rate, gyro, observer, observer_no_gyro, disturbance, disturbance_no_gyro,
+    auxiliary, command_filter, output, output_no_gyro
+});
 mirror!(CompositeConfig {
-    max_dt ;
+    max_dt, control_period ;
     surfaces, sensor_range, kinematics, observer, rbf, fault, disturbance, auxiliary,
-    tracking, effectiveness
+    tracking, effectiveness, bandwidths ;
+    yaw_mode
 });
 mirror!(BacksteppingConfig {
-    max_dt, trim_airspeed, derivative_filter_bandwidth ; surfaces, ke1, ke2, effectiveness
+    max_dt, trim_airspeed, derivative_filter_bandwidth, control_period ;
+    surfaces, ke1, ke2, effectiveness ;
+    yaw_mode
 });
 mirror!(RateLoopAxis { p, i, imax, ff ; });
 mirror!(CascadeConfig {
     max_dt, roll_time_constant, pitch_time_constant, trim_airspeed, derivative_filter_bandwidth,
-    yaw_time_constant ;
-    surfaces, max_rates, roll, pitch, yaw, control_signs
+    yaw_time_constant, control_period ;
+    surfaces, max_rates, roll, pitch, yaw, control_signs ;
+    yaw_mode
 });
+
+/// Applies set surface limits over `surfaces` (the airframe message's, which
+/// has no preset: `path` names it).
+pub(super) fn overlay_surfaces(
+    surfaces: &mut control::SurfaceLimits,
+    overrides: &proto::SurfaceLimits,
+    path: &str,
+    violations: &mut Vec<FieldViolation>,
+) {
+    surfaces.overlay(overrides, path, violations);
+}
 
 // One sensor channel: the domain says `None` for a channel that never clips.
 impl Overlay<proto::SensorChannelRange> for Option<control::Range> {

@@ -133,6 +133,8 @@ fn commands_response(session_id: String, record: &StepRecord) -> proto::StepResp
         fault_observable: out.fault_observable,
         tracking_error: None,
         compute_time_ns: record.compute_time_ns,
+        reference: None,
+        durable_sequence: record.durable_sequence,
     }
 }
 
@@ -170,5 +172,7 @@ pub fn step_response(session_id: String, record: &StepRecord) -> proto::StepResp
         fault_observable: out.fault_observable,
         tracking_error: to_attitude(&out.tracking_error),
         compute_time_ns: record.compute_time_ns,
+        reference: to_attitude(&out.reference),
+        durable_sequence: record.durable_sequence,
     }
 }

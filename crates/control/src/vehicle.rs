@@ -1,0 +1,68 @@
+//! The vehicle's model as the controller's model: what every kind takes
+//! from an `AirframeModel` (its surface limits, trim airspeed, nominal
+//! control effectiveness and, for the cascade, the sign of each surface's
+//! effect), and the gains derived again for it.
+
+use crate::airframe_model::{AirframeModel, NaturalDynamics};
+use crate::config::{Axes, ControllerConfig};
+use crate::error::{Error, Result};
+use crate::presets::composite_default;
+use crate::tuning::derive_composite;
+
+impl ControllerConfig {
+    /// Describes `model` to this configuration and derives its gains for it
+    /// (`derive_gains`). The model is validated first (paths under `airframe`).
+    pub fn for_airframe(&mut self, model: &AirframeModel) -> Result<()> {
+        let violations = model.validate();
+        if !violations.is_empty() {
+            return Err(Error::InvalidArgument(violations).prefixed("airframe"));
+        }
+        let g = model.nominal_effectiveness();
+        let v_trim = model.trim.airspeed;
+        match self {
+            ControllerConfig::Composite(c) => {
+                c.surfaces = model.surfaces;
+                c.effectiveness.nominal = g;
+                c.effectiveness.trim_airspeed = v_trim;
+            }
+            ControllerConfig::Backstepping(c) => {
+                c.surfaces = model.surfaces;
+                c.effectiveness = g;
+                c.trim_airspeed = v_trim;
+            }
+            ControllerConfig::Cascade(c) => {
+                c.surfaces = model.surfaces;
+                c.trim_airspeed = v_trim;
+                let m = g.matrix();
+                c.control_signs =
+                    Axes::new(m[(0, 0)].signum(), m[(1, 1)].signum(), m[(2, 2)].signum());
+            }
+        }
+        self.derive_gains(Some(&model.natural_dynamics()))
+    }
+
+    /// Derives the gains that come from bandwidths, for the configuration's
+    /// own nominal effectiveness, surfaces and control period (`natural`:
+    /// the airframe's own dynamics, when known). The composite with its
+    /// bandwidths enabled derives every loop (`tuning`); backstepping takes
+    /// the attitude and rate gains the composite `default` derives for the
+    /// same vehicle, so the comparison isolates what the observers add; the
+    /// cascade keeps PX4's gains.
+    pub fn derive_gains(&mut self, natural: Option<&NaturalDynamics>) -> Result<()> {
+        match self {
+            ControllerConfig::Composite(c) => derive_composite(c, natural),
+            ControllerConfig::Backstepping(c) => {
+                let mut composite = composite_default();
+                composite.surfaces = c.surfaces;
+                composite.effectiveness.nominal = c.effectiveness;
+                composite.effectiveness.trim_airspeed = c.trim_airspeed;
+                composite.control_period = c.control_period;
+                derive_composite(&mut composite, natural).map_err(|e| e.prefixed("composite"))?;
+                c.ke1 = composite.tracking.ke1;
+                c.ke2 = composite.tracking.ke2;
+                Ok(())
+            }
+            ControllerConfig::Cascade(_) => Ok(()),
+        }
+    }
+}

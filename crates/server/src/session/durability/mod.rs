@@ -1,0 +1,110 @@
+//! Where sessions outlive the process.
+//!
+//! Steps are deterministic, so a session's exact state is its last
+//! checkpoint (the whole session, encoded by `checkpoint`) plus the inputs
+//! of the steps accepted after it (`step_log`), replayed in sequence order.
+//! A `Backend` keeps both per session; the `Journal` hands it the store's
+//! changes from a writer thread that group-commits them, so a step never
+//! waits for the disk unless `--sync-commit` asks for it. `recover` turns
+//! what a backend read back into sessions.
+//!
+//! - `redb_backend`: an embedded crash-safe file on one machine
+//!   (`--state-dir DIR`, the default). Without a backend (`--state-dir ''`)
+//!   the store keeps its sessions in memory only.
+
+mod journal;
+mod mark;
+mod recover;
+mod redb_backend;
+
+use std::sync::Arc;
+
+use skyhold_control::StepInput;
+
+use super::controller_session::SessionSnapshot;
+
+pub use journal::{Journal, JournalConfig};
+pub use mark::Mark;
+pub use recover::{Recovered, recover};
+pub use redb_backend::{DATABASE_FILE, Redb};
+
+/// One change of the store, in the order the store made it.
+#[derive(Debug)]
+pub enum Change {
+    /// The session as a whole (created, reset, failed, every
+    /// `--checkpoint-every` steps, at shutdown): it replaces what was
+    /// stored, and the log before it is dropped.
+    Checkpoint {
+        id: Arc<str>,
+        snapshot: Box<SessionSnapshot>,
+        mark: Mark,
+    },
+    /// One accepted step, appended to the session's log.
+    Step {
+        id: Arc<str>,
+        sequence: u64,
+        input: StepInput,
+        mark: Mark,
+    },
+    /// The session is gone (deleted, evicted): checkpoint and log.
+    Delete { id: Arc<str> },
+}
+
+impl Change {
+    /// The sequence number that is durable once this change is committed,
+    /// and where to say so.
+    fn durable(&self) -> Option<(&Mark, u64)> {
+        match self {
+            Change::Checkpoint { snapshot, mark, .. } => {
+                Some((mark, snapshot.last.map_or(0, |r| r.sequence)))
+            }
+            Change::Step { sequence, mark, .. } => Some((mark, *sequence)),
+            Change::Delete { .. } => None,
+        }
+    }
+}
+
+/// One session as a backend read it back at start.
+#[derive(Debug)]
+pub struct Stored {
+    pub id: String,
+    /// The checkpoint's bytes, not yet decoded.
+    pub checkpoint: Vec<u8>,
+    /// The controller kind and preset the session was created with (kept
+    /// beside the checkpoint, so that a damaged checkpoint can still be
+    /// shown for what it was).
+    pub label: Option<String>,
+    /// The steps logged after the checkpoint, in sequence order.
+    pub log: Vec<(u64, Vec<u8>)>,
+}
+
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum BackendError {
+    /// Another server has the state open.
+    #[error("{0}")]
+    InUse(String),
+    /// The state cannot be opened or read.
+    #[error("{0}")]
+    Open(String),
+    /// A write failed; the journal retries it.
+    #[error("{0}")]
+    Write(String),
+}
+
+/// A place sessions are kept. The journal's writer thread is its only
+/// writer; `load` and `set_aside` run at start, before the writer exists.
+pub trait Backend: Send + Sync + 'static {
+    /// What it is and where, for the logs.
+    fn describe(&self) -> String;
+
+    /// Every stored session.
+    fn load(&self) -> Result<Vec<Stored>, BackendError>;
+
+    /// Moves the checkpoint and log of `id` out of the way (kept apart for
+    /// an operator to look at, under a key naming the session and `reason`);
+    /// returns where it went.
+    fn set_aside(&self, id: &str, reason: &str) -> Result<String, BackendError>;
+
+    /// Writes `changes` in order, all or nothing.
+    fn commit(&self, changes: &[Change]) -> Result<(), BackendError>;
+}

@@ -1,0 +1,180 @@
+//! SnapshotSession and RestoreSession: a session moved to another server
+//! answers bit for bit as the one that stayed; a snapshot that is corrupt,
+//! of another format or that contradicts itself is INVALID_ARGUMENT naming
+//! the field, and leaves every session as it was.
+
+mod common;
+
+use common::{TestServer, comparable, create, session_info, step_request, violated_fields};
+use skyhold_proto::{self as proto, ControllerKind};
+use tonic::Code;
+
+async fn snapshot(
+    client: &mut skyhold_proto::control_service_client::ControlServiceClient<
+        tonic::transport::Channel,
+    >,
+    id: &str,
+) -> proto::SessionSnapshot {
+    client
+        .snapshot_session(proto::SnapshotSessionRequest {
+            session_id: id.into(),
+        })
+        .await
+        .unwrap()
+        .into_inner()
+        .snapshot
+        .unwrap()
+}
+
+fn restore(
+    snapshot: proto::SessionSnapshot,
+    id: &str,
+    replace: bool,
+) -> proto::RestoreSessionRequest {
+    proto::RestoreSessionRequest {
+        snapshot: Some(snapshot),
+        session_id: id.into(),
+        replace,
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_session_moved_to_another_server_steps_bit_identical_to_the_one_that_stayed() {
+    let (a, b) = (TestServer::start().await, TestServer::start().await);
+    let (mut ca, mut cb) = (a.client().await, b.client().await);
+    for (i, kind) in [
+        ControllerKind::Composite,
+        ControllerKind::Backstepping,
+        ControllerKind::Cascade,
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let id = format!("moved-{i}");
+        create(&mut ca, &id, kind).await;
+        create(&mut ca, &format!("{id}-stays"), kind).await;
+        for k in 1..=77 {
+            ca.step(step_request(&id, k)).await.unwrap();
+            ca.step(step_request(&format!("{id}-stays"), k))
+                .await
+                .unwrap();
+        }
+        let taken = snapshot(&mut ca, &id).await;
+        let info = taken.session.clone().unwrap();
+        assert_eq!(
+            (taken.format_version, info.last_sequence, info.step_count),
+            (1, 77, 77)
+        );
+        assert_eq!(taken.last_response.as_ref().unwrap().sequence, 77);
+        let restored = cb
+            .restore_session(restore(taken.clone(), "", false))
+            .await
+            .unwrap()
+            .into_inner()
+            .session
+            .unwrap();
+        assert_eq!(
+            (restored.session_id.as_str(), restored.last_sequence),
+            (id.as_str(), 77)
+        );
+        // A retry of the last step gets the cached answer, byte for byte, on
+        // the new server.
+        let again = cb.step(step_request(&id, 77)).await.unwrap().into_inner();
+        assert_eq!(Some(again), taken.last_response);
+        // Restored under another id on the server it came from, too.
+        let copy = format!("{id}-copy");
+        ca.restore_session(restore(taken, &copy, false))
+            .await
+            .unwrap();
+        // All three go on alike: the moved one on b, the copy and the one
+        // that never moved on a.
+        for k in 78..=140 {
+            let stayed = comparable(
+                ca.step(step_request(&format!("{id}-stays"), k))
+                    .await
+                    .unwrap()
+                    .into_inner(),
+            );
+            for other in [
+                cb.step(step_request(&id, k)).await,
+                ca.step(step_request(&copy, k)).await,
+            ] {
+                let mut other = comparable(other.unwrap().into_inner());
+                other.session_id.clone_from(&stayed.session_id);
+                assert_eq!(other, stayed, "{id} step {k}");
+            }
+        }
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn bad_snapshots_are_invalid_argument_naming_the_field_and_change_nothing() {
+    let server = TestServer::start().await;
+    let mut client = server.client().await;
+    create(&mut client, "src", ControllerKind::Composite).await;
+    for k in 1..=10 {
+        client.step(step_request("src", k)).await.unwrap();
+    }
+    let good = snapshot(&mut client, "src").await;
+    let refused = |name: &'static str, snapshot: proto::SessionSnapshot| (name, snapshot);
+    let mut damaged = good.clone();
+    *damaged.state.last_mut().unwrap() ^= 1;
+    let mut foreign = good.clone();
+    foreign.format_version = 99;
+    let mut newer_state = good.clone();
+    newer_state.state[8] += 1;
+    let mut not_ours = good.clone();
+    not_ours.state = b"{\"session\": \"from elsewhere\"}".to_vec();
+    let mut lying = good.clone();
+    lying.session.as_mut().unwrap().last_sequence = 3;
+    let mut wrong_kind = good.clone();
+    wrong_kind.session.as_mut().unwrap().kind = ControllerKind::Cascade as i32;
+    for (field, snapshot) in [
+        refused("snapshot.state", damaged),
+        refused("snapshot.format_version", foreign),
+        refused("snapshot.format_version", newer_state),
+        refused("snapshot.state", not_ours),
+        refused("snapshot.session.last_sequence", lying),
+        refused("snapshot.session.kind", wrong_kind),
+    ] {
+        let status = client
+            .restore_session(restore(snapshot, "dst", false))
+            .await
+            .unwrap_err();
+        assert_eq!(status.code(), Code::InvalidArgument, "{field}: {status:?}");
+        assert_eq!(violated_fields(&status), [field]);
+    }
+    let status = client
+        .restore_session(proto::RestoreSessionRequest::default())
+        .await
+        .unwrap_err();
+    assert_eq!(violated_fields(&status), ["snapshot"]);
+    let status = client
+        .get_session(proto::GetSessionRequest {
+            session_id: "dst".into(),
+        })
+        .await
+        .unwrap_err();
+    assert_eq!(status.code(), Code::NotFound, "nothing was created");
+
+    // An id in use is ALREADY_EXISTS unless `replace`.
+    create(&mut client, "taken", ControllerKind::Cascade).await;
+    let status = client
+        .restore_session(restore(good.clone(), "taken", false))
+        .await
+        .unwrap_err();
+    assert_eq!(status.code(), Code::AlreadyExists);
+    assert_eq!(
+        session_info(&mut client, "taken").await.kind(),
+        ControllerKind::Cascade
+    );
+    client
+        .restore_session(restore(good, "taken", true))
+        .await
+        .unwrap();
+    let replaced = session_info(&mut client, "taken").await;
+    assert_eq!(
+        (replaced.kind(), replaced.last_sequence),
+        (ControllerKind::Composite, 10)
+    );
+}
