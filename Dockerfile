@@ -33,8 +33,8 @@ RUN case "${TARGETARCH:-$(dpkg --print-architecture)}" in \
         *) echo "unsupported architecture ${TARGETARCH}" >&2; exit 1 ;; \
     esac \
  && RUSTFLAGS="-C target-feature=+crt-static" \
-    cargo build --release --locked --target "$triple" --bin skyhold \
- && strip -o /skyhold "target/$triple/release/skyhold" \
+    cargo build --profile image --locked --target "$triple" --bin skyhold \
+ && strip -o /skyhold "target/$triple/image/skyhold" \
  && mkdir /state
 
 # What every image is, whichever way its binary came.

@@ -99,11 +99,11 @@ serve:
 HOST_TRIPLE := $(shell rustc -vV 2>/dev/null | sed -n 's/^host: //p')
 # The platform's architecture as container engines name it (TARGETARCH).
 IMAGE_ARCH := $(subst aarch64,arm64,$(subst x86_64,amd64,$(shell uname -m)))
-STATIC_BIN := target/$(HOST_TRIPLE)/release/skyhold
+STATIC_BIN := target/$(HOST_TRIPLE)/image/skyhold
 IMAGE ?= localhost/skyhold:latest
 
 static:
-	RUSTFLAGS="-C target-feature=+crt-static" $(CARGO) build --release --locked --target $(HOST_TRIPLE) --bin skyhold
+	RUSTFLAGS="-C target-feature=+crt-static" $(CARGO) build --profile image --locked --target $(HOST_TRIPLE) --bin skyhold
 
 image: static
 	mkdir -p target/image/$(IMAGE_ARCH) target/image/state

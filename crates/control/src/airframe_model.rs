@@ -21,7 +21,8 @@ use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::config::{EffectivenessMatrix, Range, SurfaceLimits};
-use crate::error::{FieldViolation, join_path};
+use crate::error::FieldViolation;
+use crate::violations::Violations;
 
 /// Where the airframe files keep the vehicle (every field in SI units).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -188,100 +189,63 @@ impl AirframeModel {
     /// derivatives able to move each axis and each surface range must
     /// contain zero deflection strictly inside.
     pub fn validate(&self) -> Vec<FieldViolation> {
-        let mut v = Vec::new();
-        let mut positive = |field: &str, x: f64| {
-            if !(x.is_finite() && x > 0.0) {
-                v.push(FieldViolation::new(
-                    field,
-                    format!("must be finite and > 0, got {x}"),
-                ));
-            }
-        };
-        positive("inertia.mass", self.inertia.mass);
-        positive("inertia.jx", self.inertia.jx);
-        positive("inertia.jy", self.inertia.jy);
-        positive("inertia.jz", self.inertia.jz);
-        positive("geometry.s", self.geometry.s);
-        positive("geometry.b", self.geometry.b);
-        positive("geometry.c", self.geometry.c);
-        positive("atmosphere.rho", self.atmosphere.rho);
-        positive("trim.airspeed", self.trim.airspeed);
+        let mut v = Violations::new();
+        v.positive("inertia.mass", self.inertia.mass);
+        v.positive("inertia.jx", self.inertia.jx);
+        v.positive("inertia.jy", self.inertia.jy);
+        v.positive("inertia.jz", self.inertia.jz);
+        v.positive("geometry.s", self.geometry.s);
+        v.positive("geometry.b", self.geometry.b);
+        v.positive("geometry.c", self.geometry.c);
+        v.positive("atmosphere.rho", self.atmosphere.rho);
+        v.positive("trim.airspeed", self.trim.airspeed);
         let i = &self.inertia;
-        if !i.jxz.is_finite() {
-            v.push(FieldViolation::new(
-                "inertia.jxz",
-                format!("must be finite, got {}", i.jxz),
-            ));
-        } else if i.jx > 0.0 && i.jz > 0.0 && i.jx * i.jz - i.jxz * i.jxz <= 0.0 {
-            v.push(FieldViolation::new(
+        if v.finite("inertia.jxz", i.jxz)
+            && i.jx > 0.0
+            && i.jz > 0.0
+            && i.jx * i.jz - i.jxz * i.jxz <= 0.0
+        {
+            v.fail(
                 "inertia.jxz",
                 "jxz^2 must be below jx*jz (positive-definite inertia)",
-            ));
+            );
         }
         if i.jx > 0.0
             && i.jy > 0.0
             && i.jz > 0.0
             && (i.jx + i.jy < i.jz || i.jy + i.jz < i.jx || i.jz + i.jx < i.jy)
         {
-            v.push(FieldViolation::new(
+            v.fail(
                 "inertia",
                 "principal moments violate the triangle inequality",
-            ));
+            );
         }
-        for (field, x) in [
-            ("trim.alpha", self.trim.alpha),
-            ("trim.theta", self.trim.theta),
-        ] {
-            if !(x.is_finite() && x.abs() < 0.5) {
-                v.push(FieldViolation::new(
-                    field,
-                    format!("must be finite and within +/-0.5 rad, got {x}"),
-                ));
-            }
-        }
+        // Level flight: a trim angle of attack or pitch past 0.5 rad is a unit mistake.
+        v.within("trim.alpha", self.trim.alpha, 0.5);
+        v.within("trim.theta", self.trim.theta, 0.5);
         let mut coefficients_finite = true;
         for (name, x) in self.moments.named() {
-            if !x.is_finite() {
-                coefficients_finite = false;
-                v.push(FieldViolation::new(
-                    format!("moments.{name}"),
-                    format!("must be finite, got {x}"),
-                ));
-            }
+            coefficients_finite &= v.finite(&format!("moments.{name}"), x);
         }
-        for (name, r) in [
-            ("aileron", &self.surfaces.aileron),
-            ("elevator", &self.surfaces.elevator),
-            ("rudder", &self.surfaces.rudder),
-        ] {
-            if !(r.min.is_finite() && r.max.is_finite() && r.min < 0.0 && r.max > 0.0) {
-                v.push(FieldViolation::new(
-                    join_path("surfaces", name),
-                    format!(
-                        "must be finite with min < 0 < max, got [{}, {}]",
-                        r.min, r.max
-                    ),
-                ));
-            }
-        }
+        v.surfaces("surfaces", &self.surfaces);
         if v.is_empty() && coefficients_finite {
             let k = &self.moments;
             if k.C_m_delta_e == 0.0 {
-                v.push(FieldViolation::new(
+                v.fail(
                     "moments.C_m_delta_e",
                     "must be non-zero: the elevator must pitch the aircraft",
-                ));
+                );
             }
             let lateral = k.C_l_delta_a * k.C_n_delta_r - k.C_l_delta_r * k.C_n_delta_a;
             if lateral == 0.0 {
-                v.push(FieldViolation::new(
+                v.fail(
                     "moments",
                     "aileron and rudder must move roll and yaw independently \
                      (C_l_delta_a C_n_delta_r - C_l_delta_r C_n_delta_a is zero)",
-                ));
+                );
             }
         }
-        v
+        v.into_vec()
     }
 
     /// The inertia matrix, body axes forward-right-down.

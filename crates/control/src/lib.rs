@@ -32,6 +32,7 @@ mod step;
 mod tuning;
 mod validate;
 mod vehicle;
+mod violations;
 mod yaw_reference;
 
 pub use airframe_model::{
@@ -52,4 +53,5 @@ pub use tuning::{
     AxisLoop, CompositeBandwidths, MAX_STEP_GAIN, NOISE_SHARE, ObserverBandwidth,
     RATE_OVER_ATTITUDE, REVERSAL_THRESHOLD, derive_composite,
 };
+pub use violations::Violations;
 pub use yaw_reference::{GRAVITY, YawReference, coordinated_turn_rate};

@@ -7,79 +7,14 @@ use nalgebra::Vector3;
 
 use crate::composite::MAX_GRID;
 use crate::config::*;
-use crate::error::{Error, FieldViolation, Result, join_path as join};
+use crate::error::{FieldViolation, Result, join_path as join};
 use crate::kind::ControllerKind;
 use crate::step::StepInput;
 
-#[derive(Default)]
-struct Checker {
-    violations: Vec<FieldViolation>,
-}
+// The generic checks live in `Violations`; the controllers' own extend it here.
+use crate::violations::Violations as Checker;
 
 impl Checker {
-    fn fail(&mut self, path: impl Into<String>, what: impl Into<String>) {
-        self.violations.push(FieldViolation::new(path, what));
-    }
-
-    fn finite(&mut self, path: &str, v: f64) -> bool {
-        if v.is_finite() {
-            true
-        } else {
-            self.fail(path, format!("must be finite, got {v}"));
-            false
-        }
-    }
-
-    fn positive(&mut self, path: &str, v: f64) {
-        if self.finite(path, v) && v <= 0.0 {
-            self.fail(path, format!("must be > 0, got {v}"));
-        }
-    }
-
-    fn non_negative(&mut self, path: &str, v: f64) {
-        if self.finite(path, v) && v < 0.0 {
-            self.fail(path, format!("must be >= 0, got {v}"));
-        }
-    }
-
-    fn axes(&mut self, prefix: &str, a: &Axes, check: fn(&mut Self, &str, f64)) {
-        check(self, &join(prefix, "roll"), a.roll);
-        check(self, &join(prefix, "pitch"), a.pitch);
-        check(self, &join(prefix, "yaw"), a.yaw);
-    }
-
-    fn range(&mut self, prefix: &str, r: &Range) -> bool {
-        let ok =
-            self.finite(&join(prefix, "min"), r.min) & self.finite(&join(prefix, "max"), r.max);
-        if ok && r.min >= r.max {
-            self.fail(
-                join(prefix, "max"),
-                format!("must exceed min ({} >= {})", r.min, r.max),
-            );
-            return false;
-        }
-        ok
-    }
-
-    fn surfaces(&mut self, prefix: &str, s: &SurfaceLimits) {
-        for (name, r) in [
-            ("aileron", &s.aileron),
-            ("elevator", &s.elevator),
-            ("rudder", &s.rudder),
-        ] {
-            let path = join(prefix, name);
-            if self.range(&path, r) && (r.min >= 0.0 || r.max <= 0.0) {
-                self.fail(
-                    path,
-                    format!(
-                        "must contain zero deflection strictly inside, got [{}, {}]",
-                        r.min, r.max
-                    ),
-                );
-            }
-        }
-    }
-
     fn effectiveness(&mut self, prefix: &str, m: &EffectivenessMatrix) {
         let mut all_finite = true;
         for (row, r) in [("p", &m.p), ("q", &m.q), ("r", &m.r)] {
@@ -110,14 +45,6 @@ impl Checker {
                 prefix,
                 "matrix must be invertible (its determinant is zero relative to its rows)",
             );
-        }
-    }
-
-    fn done(self) -> Result<()> {
-        if self.violations.is_empty() {
-            Ok(())
-        } else {
-            Err(Error::InvalidArgument(self.violations))
         }
     }
 }
@@ -249,8 +176,8 @@ fn composite(c: &mut Checker, cfg: &CompositeConfig) {
             );
         }
     }
-    if cfg.bandwidths.enabled && c.violations.is_empty() {
-        c.violations.extend(crate::tuning::check_composite(cfg));
+    if cfg.bandwidths.enabled && c.is_empty() {
+        c.extend(crate::tuning::check_composite(cfg));
     }
 }
 
@@ -307,7 +234,7 @@ impl ControllerConfig {
             ControllerConfig::Backstepping(cfg) => backstepping(&mut c, cfg),
             ControllerConfig::Cascade(cfg) => cascade(&mut c, cfg),
         }
-        c.violations
+        c.into_vec()
     }
 
     pub fn kind(&self) -> ControllerKind {
@@ -373,5 +300,5 @@ pub fn validate_input(input: &StepInput, max_dt: f64) -> Result<()> {
     if let Some(r) = &input.reference_rates {
         vector(&mut c, "reference_rates", ANGLES, r);
     }
-    c.done()
+    c.into_result()
 }

@@ -24,7 +24,7 @@
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
-use skyhold_control::{Error, FieldViolation, Result};
+use skyhold_control::{Error, FieldViolation, Result, Violations};
 use skyhold_control::{Range, SensorRange, YawMode};
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -290,53 +290,33 @@ impl Scenario {
     }
 
     pub fn validate(&self) -> Vec<FieldViolation> {
-        let mut v = Vec::new();
-        let mut positive = |field: &str, x: f64| {
-            if !(x.is_finite() && x > 0.0) {
-                v.push(FieldViolation::new(
-                    field,
-                    format!("must be finite and > 0, got {x}"),
-                ));
-            }
-        };
-        positive("duration", self.duration);
-        positive("plant_rate_hz", self.plant_rate_hz);
-        positive("control_rate_hz", self.control_rate_hz);
-        positive("reference.width", self.reference.width);
-        positive("fault.width", self.fault.width);
-        positive("gust.rise", self.gust.rise);
-        positive("gust.decay", self.gust.decay);
-        positive("envelope.max_roll", self.envelope.max_roll);
-        positive("envelope.max_pitch", self.envelope.max_pitch);
-        positive("envelope.max_yaw_error", self.envelope.max_yaw_error);
-        positive("envelope.max_rate", self.envelope.max_rate);
+        let mut v = Violations::new();
+        v.positive("duration", self.duration);
+        v.positive("plant_rate_hz", self.plant_rate_hz);
+        v.positive("control_rate_hz", self.control_rate_hz);
+        v.positive("reference.width", self.reference.width);
+        v.positive("fault.width", self.fault.width);
+        v.positive("gust.rise", self.gust.rise);
+        v.positive("gust.decay", self.gust.decay);
+        v.positive("envelope.max_roll", self.envelope.max_roll);
+        v.positive("envelope.max_pitch", self.envelope.max_pitch);
+        v.positive("envelope.max_yaw_error", self.envelope.max_yaw_error);
+        v.positive("envelope.max_rate", self.envelope.max_rate);
         if let Some(a) = self.airspeed {
-            positive("airspeed", a);
+            v.positive("airspeed", a);
         }
         let ratio = self.plant_rate_hz / self.control_rate_hz;
         if ratio.is_finite() && (ratio < 1.0 || (ratio - ratio.round()).abs() > 1e-9) {
-            v.push(FieldViolation::new(
+            v.fail(
                 "control_rate_hz",
                 "the plant rate must be a whole multiple of the control rate",
-            ));
+            );
         }
         if self.gust.end < self.gust.start + self.gust.rise {
-            v.push(FieldViolation::new(
-                "gust.end",
-                "must be at or after gust.start + gust.rise",
-            ));
+            v.fail("gust.end", "must be at or after gust.start + gust.rise");
         }
-        for (field, x) in [
-            ("noise.attitude", self.noise.attitude),
-            ("noise.gyro", self.noise.gyro),
-        ] {
-            if !(x.is_finite() && x >= 0.0) {
-                v.push(FieldViolation::new(
-                    field,
-                    format!("must be finite and >= 0, got {x}"),
-                ));
-            }
-        }
+        v.non_negative("noise.attitude", self.noise.attitude);
+        v.non_negative("noise.gyro", self.noise.gyro);
         let vectors = [
             ("reference.target", self.reference.target),
             ("gust.amplitude", self.gust.amplitude),
@@ -346,9 +326,7 @@ impl Scenario {
             ("fault.amplitude", self.fault.amplitude),
         ];
         for (field, x) in vectors {
-            if x.iter().any(|c| !c.is_finite()) {
-                v.push(FieldViolation::new(field, "every component must be finite"));
-            }
+            v.finite_components(field, x.iter().copied());
         }
         let ranges = [
             ("sensor_range.roll", self.sensor_range.roll),
@@ -356,16 +334,11 @@ impl Scenario {
             ("sensor_range.yaw", self.sensor_range.yaw),
         ];
         for (field, r) in ranges {
-            if let Some(r) = r
-                && !(r.min.is_finite() && r.max.is_finite() && r.min < r.max)
-            {
-                v.push(FieldViolation::new(
-                    field,
-                    format!("needs finite min < max, got [{}, {}]", r.min, r.max),
-                ));
+            if let Some(r) = r {
+                v.range(field, &r);
             }
         }
-        v
+        v.into_vec()
     }
 }
 
@@ -424,7 +397,7 @@ mod tests {
         let fields: Vec<_> = s.validate().into_iter().map(|v| v.field).collect();
         assert_eq!(
             fields,
-            ["duration", "control_rate_hz", "sensor_range.pitch"]
+            ["duration", "control_rate_hz", "sensor_range.pitch.max"]
         );
         assert!(Scenario::by_name("nope").is_err());
     }
