@@ -1,5 +1,6 @@
-//! Proves that a control step allocates nothing on the heap, for all three
-//! controllers, with and without the optional inputs.
+//! Proves that a control step allocates nothing on the heap, for every
+//! controller kind, with and without the optional inputs (the gyro always
+//! for a kind that requires it).
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
@@ -41,13 +42,14 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static GLOBAL: Counting = Counting;
 
-fn input(k: usize) -> StepInput {
+fn input(k: usize, kind: ControllerKind) -> StepInput {
     let t = k as f64 * 0.01;
     let full = k.is_multiple_of(2);
+    let gyro = full || kind.requires_gyro();
     StepInput {
         dt: if k.is_multiple_of(3) { 0.008 } else { 0.012 },
         attitude: Vector3::new(0.1 * t.sin(), 0.05 + 0.02 * t.cos(), 3.1 + 0.1 * t),
-        gyro: full.then(|| Vector3::new(0.1 * t.cos(), -0.02 * t.sin(), 0.1)),
+        gyro: gyro.then(|| Vector3::new(0.1 * t.cos(), -0.02 * t.sin(), 0.1)),
         airspeed: full.then_some(24.0),
         reference: Vector3::new(0.2, 0.1, 3.0),
         reference_rates: full.then(Vector3::zeros),
@@ -57,13 +59,9 @@ fn input(k: usize) -> StepInput {
 // One test only: the counter is global, and parallel tests would pollute it.
 #[test]
 fn steps_allocate_nothing() {
-    for kind in [
-        ControllerKind::Composite,
-        ControllerKind::Backstepping,
-        ControllerKind::Cascade,
-    ] {
+    for kind in ControllerKind::ALL {
         let mut controller = Controller::new(&preset(kind, "default").unwrap()).unwrap();
-        let inputs: Vec<StepInput> = (0..500).map(input).collect();
+        let inputs: Vec<StepInput> = (0..500).map(|k| input(k, kind)).collect();
         controller.step(&inputs[0]).unwrap();
         let before = ALLOCATIONS.load(Ordering::SeqCst);
         COUNTING.with(|c| c.set(true));

@@ -24,17 +24,9 @@ fn fields(e: Error) -> Vec<String> {
     }
 }
 
-fn all_kinds() -> [ControllerKind; 3] {
-    [
-        ControllerKind::Composite,
-        ControllerKind::Backstepping,
-        ControllerKind::Cascade,
-    ]
-}
-
 #[test]
 fn presets_are_valid_and_unknown_names_are_rejected() {
-    for kind in all_kinds() {
+    for kind in ControllerKind::ALL {
         let cfg = preset(kind, "default").unwrap();
         assert!(cfg.validate().is_empty(), "{kind:?}: {:?}", cfg.validate());
         assert_eq!(Controller::new(&cfg).unwrap().kind(), kind);
@@ -81,7 +73,7 @@ fn config_validation_lists_every_violation_with_its_path() {
 
 #[test]
 fn bad_inputs_name_their_fields_and_leave_the_state_unchanged() {
-    for kind in all_kinds() {
+    for kind in ControllerKind::ALL {
         let mut c = Controller::new(&preset(kind, "default").unwrap()).unwrap();
         for k in 0..50 {
             c.step(&input(k)).unwrap();
@@ -128,7 +120,7 @@ fn a_non_finite_result_is_an_error_and_commits_nothing() {
 
 #[test]
 fn runs_are_deterministic_and_snapshots_resume_exactly() {
-    for kind in all_kinds() {
+    for kind in ControllerKind::ALL {
         let cfg = preset(kind, "default").unwrap();
         let mut a = Controller::new(&cfg).unwrap();
         let mut b = Controller::new(&cfg).unwrap();
@@ -149,7 +141,7 @@ fn runs_are_deterministic_and_snapshots_resume_exactly() {
 
 #[test]
 fn reset_returns_to_the_initial_state() {
-    for kind in all_kinds() {
+    for kind in ControllerKind::ALL {
         let cfg = preset(kind, "default").unwrap();
         let fresh = Controller::new(&cfg).unwrap();
         let mut c = fresh.clone();

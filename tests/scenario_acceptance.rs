@@ -18,6 +18,7 @@
 //! bound here is `NO_GYRO_ERROR_BEYOND_DRIFT`, a regression bound on the
 //! measured value (docs/scenario.md, docs/controller.md "No gyro"). The
 //! `paper` preset (Table 2) flies and its numbers are printed as they are.
+//! INDI (issue 14) is held to 0.5 deg on the scenario without the fault.
 
 use skyhold_control::{Axes, ControllerKind, preset};
 use skyhold_sim::{self as sim, Airframe, Scenario, Summary};
@@ -190,4 +191,46 @@ fn paper_preset_flies_and_reports_its_numbers() {
         assert!(e.is_finite(), "{axis} rms error is not finite");
     }
     assert!(c.saturated_fraction.is_finite());
+}
+
+/// Issue 14's acceptance: INDI holds the `paper` scenario without the
+/// sensor fault (a controller with no fault observer tracks the drifted
+/// measurement, so the fault would grade the sensor, not the control)
+/// within 0.5 deg on every axis for t in [5, 20] s, over 8 seeds, with its
+/// surfaces within their limits. Its numbers with the fault are printed.
+#[test]
+fn indi_holds_the_paper_scenario_without_the_fault_within_half_a_degree() {
+    let mut clean = Scenario::paper();
+    clean.fault.enabled = false;
+    let mut failures = Vec::new();
+    for seed in SEEDS {
+        let s = fly(ControllerKind::Indi, "default", &clean, seed);
+        println!("{}", serde_json::to_string(&s).unwrap());
+        if s.lost_control {
+            failures.push(format!(
+                "seed {seed}: lost control: {:?}",
+                s.lost_control_reason
+            ));
+        }
+        if !s.surfaces_within_limits {
+            failures.push(format!("seed {seed}: a surface command left its limits"));
+        }
+        for (axis, e) in per_axis(&s.max_abs_tracking_error_deg_after_5s) {
+            if !within(e, 0.5) {
+                failures.push(format!(
+                    "seed {seed}: {axis} tracking error after 5 s {e:.3} deg > 0.5"
+                ));
+            }
+        }
+        let faulty = fly(ControllerKind::Indi, "default", &Scenario::paper(), seed);
+        println!(
+            "seed {seed}, with the fault: max error after 5 s {:.3} deg",
+            worst(&faulty.max_abs_tracking_error_deg_after_5s)
+        );
+    }
+    assert!(
+        failures.is_empty(),
+        "acceptance not met:\n{}",
+        failures.join("\n")
+    );
 }

@@ -69,6 +69,7 @@ async fn every_invalid_step_value_is_named_and_leaves_the_session_bit_for_bit() 
         ControllerKind::Composite,
         ControllerKind::Backstepping,
         ControllerKind::Cascade,
+        ControllerKind::Indi,
     ] {
         let (id, twin) = (format!("victim-{kind:?}"), format!("twin-{kind:?}"));
         create(&mut client, &id, kind).await;

@@ -43,10 +43,11 @@ fn runtime() -> &'static tokio::runtime::Runtime {
 }
 
 /// The sessions every input starts with, one per kind.
-const SESSIONS: [(&str, proto::ControllerKind); 3] = [
+const SESSIONS: [(&str, proto::ControllerKind); 4] = [
     ("composite", proto::ControllerKind::Composite),
     ("backstepping", proto::ControllerKind::Backstepping),
     ("cascade", proto::ControllerKind::Cascade),
+    ("indi", proto::ControllerKind::Indi),
 ];
 
 /// Codes a request can earn by itself; anything else is a server bug.

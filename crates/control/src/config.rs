@@ -1,4 +1,4 @@
-//! Configuration of the three controllers: every gain and limit, with serde
+//! Configuration of the four controllers: every gain and limit, with serde
 //! defaults and a `validate()` that reports every violation by field path.
 //!
 //! These types are the contract between the control core, the simulator and
@@ -7,6 +7,8 @@
 
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
+
+pub use crate::indi_config::{IndiBandwidths, IndiConfig};
 
 /// One value per attitude axis (roll, pitch, yaw), used for diagonal gains.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -118,6 +120,7 @@ pub enum ControllerConfig {
     Composite(CompositeConfig),
     Backstepping(BacksteppingConfig),
     Cascade(CascadeConfig),
+    Indi(IndiConfig),
 }
 
 /// How the attitude kinematics `x1' = g1 x2` are modelled.

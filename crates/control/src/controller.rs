@@ -1,4 +1,4 @@
-//! The `Controller`: one session's controller, of one of three kinds.
+//! The `Controller`: one session's controller, of one of four kinds.
 //!
 //! Each variant carries its own configuration type next to its state, so a
 //! controller can never pair a composite state with a cascade configuration.
@@ -13,6 +13,7 @@ use crate::backstepping::BacksteppingState;
 use crate::cascade::CascadeState;
 use crate::composite::CompositeState;
 use crate::config::*;
+use crate::indi::IndiState;
 use crate::kind::ControllerKind;
 use crate::step::{StepInput, StepOutput};
 use crate::validate::validate_input;
@@ -68,6 +69,7 @@ pub enum Controller {
     Composite(Instance<CompositeState>),
     Backstepping(Instance<BacksteppingState>),
     Cascade(Instance<CascadeState>),
+    Indi(Instance<IndiState>),
 }
 
 impl Controller {
@@ -82,6 +84,7 @@ impl Controller {
             ControllerConfig::Composite(c) => Controller::Composite(Instance::new(c)),
             ControllerConfig::Backstepping(c) => Controller::Backstepping(Instance::new(c)),
             ControllerConfig::Cascade(c) => Controller::Cascade(Instance::new(c)),
+            ControllerConfig::Indi(c) => Controller::Indi(Instance::new(c)),
         })
     }
 
@@ -90,6 +93,7 @@ impl Controller {
             Controller::Composite(_) => ControllerKind::Composite,
             Controller::Backstepping(_) => ControllerKind::Backstepping,
             Controller::Cascade(_) => ControllerKind::Cascade,
+            Controller::Indi(_) => ControllerKind::Indi,
         }
     }
 
@@ -98,6 +102,7 @@ impl Controller {
             Controller::Composite(c) => ControllerConfig::Composite(c.config),
             Controller::Backstepping(c) => ControllerConfig::Backstepping(c.config),
             Controller::Cascade(c) => ControllerConfig::Cascade(c.config),
+            Controller::Indi(c) => ControllerConfig::Indi(c.config),
         }
     }
 
@@ -107,18 +112,21 @@ impl Controller {
             Controller::Composite(c) => c.reset(),
             Controller::Backstepping(c) => c.reset(),
             Controller::Cascade(c) => c.reset(),
+            Controller::Indi(c) => c.reset(),
         }
     }
 
     /// Checks a step input (paths `dt`, `attitude.roll`, `gyro.q`, `airspeed`,
-    /// `reference.yaw`, `reference_rates.pitch`).
+    /// `reference.yaw`, `reference_rates.pitch`; `gyro` when a kind that
+    /// needs one is stepped without).
     pub fn validate_input(&self, input: &StepInput) -> Result<()> {
         let max_dt = match self {
             Controller::Composite(c) => c.config.max_dt,
             Controller::Backstepping(c) => c.config.max_dt,
             Controller::Cascade(c) => c.config.max_dt,
+            Controller::Indi(c) => c.config.max_dt,
         };
-        validate_input(input, max_dt)
+        validate_input(input, max_dt, self.kind().requires_gyro())
     }
 
     /// One control step; on any error the state is unchanged.
@@ -128,6 +136,7 @@ impl Controller {
             Controller::Composite(c) => c.step(input),
             Controller::Backstepping(c) => c.step(input),
             Controller::Cascade(c) => c.step(input),
+            Controller::Indi(c) => c.step(input),
         }
     }
 }

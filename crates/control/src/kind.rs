@@ -13,14 +13,16 @@ pub enum ControllerKind {
     Composite,
     Backstepping,
     Cascade,
+    Indi,
 }
 
 impl ControllerKind {
     /// Every kind, in the order tables list them.
-    pub const ALL: [ControllerKind; 3] = [
+    pub const ALL: [ControllerKind; 4] = [
         ControllerKind::Composite,
         ControllerKind::Backstepping,
         ControllerKind::Cascade,
+        ControllerKind::Indi,
     ];
 
     pub fn name(self) -> &'static str {
@@ -28,7 +30,14 @@ impl ControllerKind {
             ControllerKind::Composite => "composite",
             ControllerKind::Backstepping => "backstepping",
             ControllerKind::Cascade => "cascade",
+            ControllerKind::Indi => "indi",
         }
+    }
+
+    /// Whether the kind cannot run without gyro rates: INDI takes its
+    /// angular acceleration from them; the others fall back to the attitude.
+    pub fn requires_gyro(self) -> bool {
+        self == ControllerKind::Indi
     }
 }
 

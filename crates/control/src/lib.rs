@@ -1,6 +1,7 @@
 //! skyhold's control core: the paper's composite attitude controller
 //! (RBF-NN state observer, sensor-fault and disturbance observers, auxiliary
-//! anti-windup system, command-filtered backstepping) and two baselines.
+//! anti-windup system, command-filtered backstepping), two baselines and
+//! incremental nonlinear dynamic inversion (INDI).
 //!
 //! Pure math on fixed-size nalgebra types: no I/O, no gRPC, no clock, no
 //! allocation per step. Identical inputs give bit-identical outputs.
@@ -24,7 +25,10 @@ mod composite;
 mod config;
 mod controller;
 mod error;
+mod indi;
+mod indi_config;
 mod kind;
+mod low_pass;
 mod model;
 mod presets;
 mod saturation;
@@ -51,7 +55,7 @@ pub use presets::{
 pub use step::{Estimates, StepInput, StepOutput};
 pub use tuning::{
     AxisLoop, CompositeBandwidths, MAX_STEP_GAIN, NOISE_SHARE, ObserverBandwidth,
-    RATE_OVER_ATTITUDE, REVERSAL_THRESHOLD, derive_composite,
+    RATE_OVER_ATTITUDE, REVERSAL_THRESHOLD, derive_composite, derive_indi,
 };
 pub use violations::Violations;
 pub use yaw_reference::{GRAVITY, YawReference, coordinated_turn_rate};

@@ -21,7 +21,7 @@ use std::sync::OnceLock;
 use crate::airframe_model::AirframeModel;
 use crate::config::*;
 use crate::kind::ControllerKind;
-use crate::tuning::{CompositeBandwidths, ObserverBandwidth, derive_composite};
+use crate::tuning::{CompositeBandwidths, ObserverBandwidth, derive_composite, derive_indi};
 use crate::{Error, Result};
 
 const DEG: f64 = PI / 180.0;
@@ -276,11 +276,55 @@ pub fn cascade_default() -> CascadeConfig {
     }
 }
 
+/// INDI's `default` loop bandwidths, rad/s: the composite default's
+/// attitude loop (so the two are compared at one speed), a rate loop
+/// `RATE_OVER_ATTITUDE` times faster with margin, and the fastest
+/// angular-acceleration filter the per-step rule allows at 100 Hz over a 3x G
+/// error (`sqrt(3) 80 0.01 = 1.39 <= 1.5`), which keeps the increment loop at
+/// the weakest authority (`80 / sqrt(3) = 46`) over twice the rate loop.
+/// Damping 0.7: the filter's least delay for no overshoot to speak of.
+pub fn indi_bandwidths() -> IndiBandwidths {
+    IndiBandwidths {
+        enabled: true,
+        attitude: Axes::splat(7.0),
+        rate: Axes::splat(20.0),
+        filter: ObserverBandwidth {
+            bandwidth: Axes::splat(80.0),
+            damping: 0.7,
+        },
+        model_error: 3.0,
+    }
+}
+
+/// The shipped INDI configuration: the Aerosonde's G and the gains derived
+/// from `indi_bandwidths` at 100 Hz.
+pub fn indi_default() -> IndiConfig {
+    let bandwidths = indi_bandwidths();
+    let mut c = IndiConfig {
+        surfaces: default_surfaces(),
+        max_dt: 0.1,
+        control_period: 0.01,
+        yaw_mode: YawMode::Track,
+        gyro: true,
+        bandwidths,
+        attitude_gain: bandwidths.attitude,
+        rate_gain: bandwidths.rate,
+        filter: bandwidths.filter,
+        effectiveness: aerosonde_effectiveness(),
+        trim_airspeed: AEROSONDE_TRIM_AIRSPEED,
+        reference_filter_bandwidth: 20.0,
+    };
+    derive_indi(&mut c).expect("the default bandwidths are valid");
+    c
+}
+
 /// The presets of `kind`, `default` first.
 pub fn preset_names(kind: ControllerKind) -> &'static [&'static str] {
     match kind {
         ControllerKind::Composite => &[DEFAULT_PRESET, "paper"],
-        ControllerKind::Backstepping | ControllerKind::Cascade => &[DEFAULT_PRESET],
+        ControllerKind::Backstepping | ControllerKind::Cascade | ControllerKind::Indi => {
+            &[DEFAULT_PRESET]
+        }
     }
 }
 
@@ -303,6 +347,7 @@ pub fn preset(kind: ControllerKind, name: &str) -> Result<ControllerConfig> {
         (ControllerKind::Cascade, DEFAULT_PRESET) => {
             Ok(ControllerConfig::Cascade(cascade_default()))
         }
+        (ControllerKind::Indi, DEFAULT_PRESET) => Ok(ControllerConfig::Indi(indi_default())),
         _ => Err(Error::invalid(
             "preset",
             format!(

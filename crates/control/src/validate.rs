@@ -225,6 +225,25 @@ fn cascade(c: &mut Checker, cfg: &CascadeConfig) {
     c.non_negative("yaw_time_constant", cfg.yaw_time_constant);
 }
 
+fn indi(c: &mut Checker, cfg: &IndiConfig) {
+    c.surfaces("surfaces", &cfg.surfaces);
+    c.positive("max_dt", cfg.max_dt);
+    c.positive("control_period", cfg.control_period);
+    if !cfg.gyro {
+        c.fail("gyro", GYRO_REQUIRED);
+    }
+    c.axes("attitude_gain", &cfg.attitude_gain, Checker::positive);
+    c.axes("rate_gain", &cfg.rate_gain, Checker::positive);
+    c.axes("filter.bandwidth", &cfg.filter.bandwidth, Checker::positive);
+    c.positive("filter.damping", cfg.filter.damping);
+    c.effectiveness("effectiveness", &cfg.effectiveness);
+    c.positive("trim_airspeed", cfg.trim_airspeed);
+    c.positive("reference_filter_bandwidth", cfg.reference_filter_bandwidth);
+    if cfg.bandwidths.enabled && c.violations.is_empty() {
+        c.violations.extend(crate::tuning::check_indi(cfg));
+    }
+}
+
 impl ControllerConfig {
     /// Every violation, with paths relative to the configuration of its kind.
     pub fn validate(&self) -> Vec<FieldViolation> {
@@ -233,6 +252,7 @@ impl ControllerConfig {
             ControllerConfig::Composite(cfg) => composite(&mut c, cfg),
             ControllerConfig::Backstepping(cfg) => backstepping(&mut c, cfg),
             ControllerConfig::Cascade(cfg) => cascade(&mut c, cfg),
+            ControllerConfig::Indi(cfg) => indi(&mut c, cfg),
         }
         c.into_vec()
     }
@@ -242,6 +262,7 @@ impl ControllerConfig {
             ControllerConfig::Composite(_) => ControllerKind::Composite,
             ControllerConfig::Backstepping(_) => ControllerKind::Backstepping,
             ControllerConfig::Cascade(_) => ControllerKind::Cascade,
+            ControllerConfig::Indi(_) => ControllerKind::Indi,
         }
     }
 
@@ -251,6 +272,7 @@ impl ControllerConfig {
             ControllerConfig::Composite(cfg) => cfg.max_dt,
             ControllerConfig::Backstepping(cfg) => cfg.max_dt,
             ControllerConfig::Cascade(cfg) => cfg.max_dt,
+            ControllerConfig::Indi(cfg) => cfg.max_dt,
         }
     }
 
@@ -260,6 +282,7 @@ impl ControllerConfig {
             ControllerConfig::Composite(cfg) => &cfg.surfaces,
             ControllerConfig::Backstepping(cfg) => &cfg.surfaces,
             ControllerConfig::Cascade(cfg) => &cfg.surfaces,
+            ControllerConfig::Indi(cfg) => &cfg.surfaces,
         }
     }
 }
@@ -275,11 +298,16 @@ fn vector(c: &mut Checker, prefix: &str, names: [&str; 3], v: &Vector3<f64>) {
     }
 }
 
+/// Why INDI refuses to run without a gyro, at creation and at every step.
+const GYRO_REQUIRED: &str = "required: INDI takes its angular acceleration from the gyro's \
+     rates; use another controller kind for a vehicle without a rate gyro";
+
 const ANGLES: [&str; 3] = ["roll", "pitch", "yaw"];
 const RATES: [&str; 3] = ["p", "q", "r"];
 
-/// Checks a step input against the largest accepted time step.
-pub fn validate_input(input: &StepInput, max_dt: f64) -> Result<()> {
+/// Checks a step input against the largest accepted time step and, for a
+/// kind that needs one, the presence of gyro rates.
+pub fn validate_input(input: &StepInput, max_dt: f64, requires_gyro: bool) -> Result<()> {
     let mut c = Checker::default();
     if !input.dt.is_finite() || input.dt <= 0.0 || input.dt > max_dt {
         c.fail(
@@ -288,8 +316,10 @@ pub fn validate_input(input: &StepInput, max_dt: f64) -> Result<()> {
         );
     }
     vector(&mut c, "attitude", ANGLES, &input.attitude);
-    if let Some(g) = &input.gyro {
-        vector(&mut c, "gyro", RATES, g);
+    match &input.gyro {
+        Some(g) => vector(&mut c, "gyro", RATES, g),
+        None if requires_gyro => c.fail("gyro", GYRO_REQUIRED),
+        None => {}
     }
     if let Some(v) = input.airspeed
         && (!v.is_finite() || v <= 0.0)

@@ -7,7 +7,7 @@ use crate::airframe_model::{AirframeModel, NaturalDynamics};
 use crate::config::{Axes, ControllerConfig};
 use crate::error::{Error, Result};
 use crate::presets::composite_default;
-use crate::tuning::derive_composite;
+use crate::tuning::{derive_composite, derive_indi};
 
 impl ControllerConfig {
     /// Describes `model` to this configuration and derives its gains for it
@@ -26,6 +26,11 @@ impl ControllerConfig {
                 c.effectiveness.trim_airspeed = v_trim;
             }
             ControllerConfig::Backstepping(c) => {
+                c.surfaces = model.surfaces;
+                c.effectiveness = g;
+                c.trim_airspeed = v_trim;
+            }
+            ControllerConfig::Indi(c) => {
                 c.surfaces = model.surfaces;
                 c.effectiveness = g;
                 c.trim_airspeed = v_trim;
@@ -62,6 +67,7 @@ impl ControllerConfig {
                 c.ke2 = composite.tracking.ke2;
                 Ok(())
             }
+            ControllerConfig::Indi(c) => derive_indi(c),
             ControllerConfig::Cascade(_) => Ok(()),
         }
     }

@@ -87,6 +87,11 @@ pub fn configure_for(
             c.control_period = period;
             c.yaw_mode = scenario.yaw_mode;
         }
+        ControllerConfig::Indi(c) => {
+            c.control_period = period;
+            c.yaw_mode = scenario.yaw_mode;
+            c.gyro = scenario.gyro;
+        }
     }
     config.for_airframe(model)
 }

@@ -38,7 +38,7 @@ pub struct SimulateArgs {
     /// Scenario to fly (`paper`: Section 6 of the paper, see docs/scenario.md).
     #[arg(long, default_value = "paper")]
     pub scenario: String,
-    /// Controller to fly (composite, backstepping, cascade), or all of them
+    /// Controller to fly (composite, backstepping, cascade, indi), or all of them
     /// on the same seeds.
     #[arg(long, default_value = "all", value_parser = controller_choice)]
     pub controller: Kinds,
@@ -147,6 +147,27 @@ pub fn config_for(
     Ok(config)
 }
 
+/// The kinds a run flies: every one asked for, except, when more than one
+/// is asked for, those the scenario's sensors cannot serve (INDI without a
+/// gyro), each skipped with the reason printed. Asked for alone, such a
+/// kind is flown and refused by its own validation.
+fn flown_kinds(asked: &[ControllerKind], scenario: &Scenario) -> Vec<ControllerKind> {
+    if asked.len() == 1 {
+        return asked.to_vec();
+    }
+    asked
+        .iter()
+        .copied()
+        .filter(|kind| {
+            let skip = kind.requires_gyro() && !scenario.gyro;
+            if skip {
+                println!("{kind}: skipped, it needs a rate gyro and this run has none (--no-gyro)");
+            }
+            !skip
+        })
+        .collect()
+}
+
 fn load(path: Option<&PathBuf>) -> skyhold_control::Result<Airframe> {
     match path {
         Some(path) => Airframe::from_file(path),
@@ -161,9 +182,8 @@ pub fn run(args: SimulateArgs) -> CliResult {
         Some(_) => load(args.model.as_ref())?,
         None => airframe.clone(),
     };
-    let configs = args
-        .controller
-        .0
+    let kinds = flown_kinds(&args.controller.0, &scenario);
+    let configs = kinds
         .iter()
         .map(|&k| config_for(k, &args.preset, &scenario, &model))
         .collect::<skyhold_control::Result<Vec<_>>>()?;

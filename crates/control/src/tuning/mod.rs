@@ -3,7 +3,8 @@
 //! within the limits that discrete time, model error and sensor noise set.
 //!
 //! The rules, the same for every controller kind that uses this module (the
-//! composite here; a new kind adds its own `derive` over the same checks):
+//! composite in `composite.rs`, INDI in `indi.rs` with its increment loop in
+//! place of the rate loop's G):
 //!
 //! - **Per-step loop gains.** A loop that closes through the plant with a
 //!   per-step gain g (`x+ = (1 - g) x`) is stable for 0 < g < 2. With the true
@@ -32,12 +33,15 @@
 mod axis_loop;
 mod bandwidths;
 mod composite;
+mod indi;
 
 pub use axis_loop::AxisLoop;
 pub(crate) use axis_loop::output_filter_step;
 pub use bandwidths::{CompositeBandwidths, ObserverBandwidth};
 pub(crate) use composite::check_composite;
 pub use composite::derive_composite;
+pub(crate) use indi::check_indi;
+pub use indi::derive_indi;
 
 /// Largest per-step loop gain allowed at the largest G error.
 pub const MAX_STEP_GAIN: f64 = 1.5;

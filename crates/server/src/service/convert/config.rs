@@ -122,6 +122,12 @@ mirror!(BacksteppingConfig {
     surfaces, ke1, ke2, effectiveness ;
     yaw_mode
 });
+mirror!(IndiBandwidths { enabled, model_error ; attitude, rate, filter });
+mirror!(IndiConfig {
+    max_dt, control_period, gyro, trim_airspeed, reference_filter_bandwidth ;
+    surfaces, bandwidths, attitude_gain, rate_gain, filter, effectiveness ;
+    yaw_mode
+});
 mirror!(RateLoopAxis { p, i, imax, ff ; });
 mirror!(CascadeConfig {
     max_dt, roll_time_constant, pitch_time_constant, trim_airspeed, derivative_filter_bandwidth,
@@ -243,6 +249,7 @@ impl ToProto for control::ControllerConfig {
             control::ControllerConfig::Composite(c) => ProtoKind::Composite(c.to_proto()),
             control::ControllerConfig::Backstepping(c) => ProtoKind::Backstepping(c.to_proto()),
             control::ControllerConfig::Cascade(c) => ProtoKind::Cascade(c.to_proto()),
+            control::ControllerConfig::Indi(c) => ProtoKind::Indi(c.to_proto()),
         };
         proto::ControllerConfig { kind: Some(kind) }
     }
@@ -254,6 +261,7 @@ pub fn kind_from_proto(kind: i32) -> Result<ControllerKind, FieldViolation> {
         Ok(proto::ControllerKind::Composite) => Ok(ControllerKind::Composite),
         Ok(proto::ControllerKind::Backstepping) => Ok(ControllerKind::Backstepping),
         Ok(proto::ControllerKind::Cascade) => Ok(ControllerKind::Cascade),
+        Ok(proto::ControllerKind::Indi) => Ok(ControllerKind::Indi),
         Ok(proto::ControllerKind::Unspecified) => Err(FieldViolation::new(
             "kind",
             format!("required: one of {}", kind_list()),
@@ -274,6 +282,7 @@ pub fn kind_to_proto(kind: ControllerKind) -> proto::ControllerKind {
         ControllerKind::Composite => proto::ControllerKind::Composite,
         ControllerKind::Backstepping => proto::ControllerKind::Backstepping,
         ControllerKind::Cascade => proto::ControllerKind::Cascade,
+        ControllerKind::Indi => proto::ControllerKind::Indi,
     }
 }
 
@@ -283,6 +292,7 @@ fn proto_kind(config: &ProtoKind) -> ControllerKind {
         ProtoKind::Composite(_) => ControllerKind::Composite,
         ProtoKind::Backstepping(_) => ControllerKind::Backstepping,
         ProtoKind::Cascade(_) => ControllerKind::Cascade,
+        ProtoKind::Indi(_) => ControllerKind::Indi,
     }
 }
 
@@ -308,6 +318,9 @@ pub fn overlay(
         (control::ControllerConfig::Cascade(c), Some(ProtoKind::Cascade(o))) => {
             c.overlay(o, &prefix, &mut violations)
         }
+        (control::ControllerConfig::Indi(c), Some(ProtoKind::Indi(o))) => {
+            c.overlay(o, &prefix, &mut violations)
+        }
         (_, Some(other)) => violations.push(FieldViolation::new(
             format!("config.{}", proto_kind(other)),
             format!("does not match the session's kind {kind}"),
@@ -328,6 +341,7 @@ mod tests {
             (ControllerKind::Composite, "paper", "default"),
             (ControllerKind::Backstepping, "default", "default"),
             (ControllerKind::Cascade, "default", "default"),
+            (ControllerKind::Indi, "default", "default"),
         ] {
             let source = preset(kind, from).unwrap();
             let echoed = source.to_proto();
