@@ -24,16 +24,18 @@ KINDS = {
     "composite": control_service_pb2.CONTROLLER_KIND_COMPOSITE,
     "backstepping": control_service_pb2.CONTROLLER_KIND_BACKSTEPPING,
     "cascade": control_service_pb2.CONTROLLER_KIND_CASCADE,
+    "indi": control_service_pb2.CONTROLLER_KIND_INDI,
 }
 _CONFIG_MESSAGES = {
     "composite": config_pb2.CompositeConfig,
     "backstepping": config_pb2.BacksteppingConfig,
     "cascade": config_pb2.CascadeConfig,
+    "indi": config_pb2.IndiConfig,
 }
 
 
 def kind_value(kind: str | int) -> control_service_pb2.ControllerKind.ValueType:
-    """The `ControllerKind` of "composite", "backstepping" or "cascade"."""
+    """The `ControllerKind` of "composite", "backstepping", "cascade" or "indi"."""
     if isinstance(kind, int):
         return cast("control_service_pb2.ControllerKind.ValueType", kind)
     try:
@@ -43,7 +45,7 @@ def kind_value(kind: str | int) -> control_service_pb2.ControllerKind.ValueType:
 
 
 def kind_name(value: int) -> str:
-    """"composite", "backstepping" or "cascade" ("unspecified" otherwise)."""
+    """"composite", "backstepping", "cascade" or "indi" ("unspecified" otherwise)."""
     for name, kind in KINDS.items():
         if kind == value:
             return name

@@ -83,6 +83,8 @@ def test_config_messages_are_wrapped():
 def test_kinds():
     assert convert.kind_value("Composite") == pb.CONTROLLER_KIND_COMPOSITE
     assert convert.kind_name(pb.CONTROLLER_KIND_CASCADE) == "cascade"
+    assert convert.kind_value("indi") == pb.CONTROLLER_KIND_INDI
+    assert convert.kind_name(pb.CONTROLLER_KIND_INDI) == "indi"
     with pytest.raises(ValueError, match="kind"):
         convert.kind_value("pid")
 

@@ -1165,6 +1165,141 @@ class CascadeConfig(_message.Message):
 Global___CascadeConfig: _TypeAlias = CascadeConfig  # noqa: Y015
 
 @_typing.final
+class IndiBandwidths(_message.Message):
+    """INDI's loops as bandwidths, rad/s, from which the server derives its
+    attitude and rate gains and its filter for the session's control period
+    (docs/controller.md, "INDI").
+    """
+
+    DESCRIPTOR: _descriptor.Descriptor
+
+    ENABLED_FIELD_NUMBER: _builtins.int
+    ATTITUDE_FIELD_NUMBER: _builtins.int
+    RATE_FIELD_NUMBER: _builtins.int
+    FILTER_FIELD_NUMBER: _builtins.int
+    MODEL_ERROR_FIELD_NUMBER: _builtins.int
+    enabled: _builtins.bool
+    """False: the gains are used as given."""
+    model_error: _builtins.float
+    """The gains stay stable for a true effectiveness within [1/model_error, model_error] of the nominal."""
+    @_builtins.property
+    def attitude(self) -> Global___Axes: ...
+    @_builtins.property
+    def rate(self) -> Global___Axes: ...
+    @_builtins.property
+    def filter(self) -> Global___ObserverBandwidth:
+        """The angular-acceleration filter (natural frequency per axis and damping)."""
+
+    def __init__(
+        self,
+        *,
+        enabled: _builtins.bool | None = ...,
+        attitude: Global___Axes | None = ...,
+        rate: Global___Axes | None = ...,
+        filter: Global___ObserverBandwidth | None = ...,
+        model_error: _builtins.float | None = ...,
+    ) -> None: ...
+    _HasFieldArgType: _TypeAlias = _typing.Literal["_enabled", b"_enabled", "_model_error", b"_model_error", "attitude", b"attitude", "enabled", b"enabled", "filter", b"filter", "model_error", b"model_error", "rate", b"rate"]  # noqa: Y015
+    def HasField(self, field_name: _HasFieldArgType) -> _builtins.bool: ...
+    _ClearFieldArgType: _TypeAlias = _typing.Literal["_enabled", b"_enabled", "_model_error", b"_model_error", "attitude", b"attitude", "enabled", b"enabled", "filter", b"filter", "model_error", b"model_error", "rate", b"rate"]  # noqa: Y015
+    def ClearField(self, field_name: _ClearFieldArgType) -> None: ...
+    _WhichOneofReturnType__enabled: _TypeAlias = _typing.Literal["enabled"]  # noqa: Y015
+    _WhichOneofArgType__enabled: _TypeAlias = _typing.Literal["_enabled", b"_enabled"]  # noqa: Y015
+    _WhichOneofReturnType__model_error: _TypeAlias = _typing.Literal["model_error"]  # noqa: Y015
+    _WhichOneofArgType__model_error: _TypeAlias = _typing.Literal["_model_error", b"_model_error"]  # noqa: Y015
+    @_typing.overload
+    def WhichOneof(self, oneof_group: _WhichOneofArgType__enabled) -> _WhichOneofReturnType__enabled | None: ...
+    @_typing.overload
+    def WhichOneof(self, oneof_group: _WhichOneofArgType__model_error) -> _WhichOneofReturnType__model_error | None: ...
+
+Global___IndiBandwidths: _TypeAlias = IndiBandwidths  # noqa: Y015
+
+@_typing.final
+class IndiConfig(_message.Message):
+    """Incremental nonlinear dynamic inversion on the gyro's angular acceleration."""
+
+    DESCRIPTOR: _descriptor.Descriptor
+
+    SURFACES_FIELD_NUMBER: _builtins.int
+    MAX_DT_FIELD_NUMBER: _builtins.int
+    CONTROL_PERIOD_FIELD_NUMBER: _builtins.int
+    YAW_MODE_FIELD_NUMBER: _builtins.int
+    GYRO_FIELD_NUMBER: _builtins.int
+    BANDWIDTHS_FIELD_NUMBER: _builtins.int
+    ATTITUDE_GAIN_FIELD_NUMBER: _builtins.int
+    RATE_GAIN_FIELD_NUMBER: _builtins.int
+    FILTER_FIELD_NUMBER: _builtins.int
+    EFFECTIVENESS_FIELD_NUMBER: _builtins.int
+    TRIM_AIRSPEED_FIELD_NUMBER: _builtins.int
+    REFERENCE_FILTER_BANDWIDTH_FIELD_NUMBER: _builtins.int
+    max_dt: _builtins.float
+    control_period: _builtins.float
+    """Nominal control period, s."""
+    yaw_mode: Global___YawMode.ValueType
+    gyro: _builtins.bool
+    """Whether the vehicle has a rate gyro; INDI needs one, so false is INVALID_ARGUMENT."""
+    trim_airspeed: _builtins.float
+    reference_filter_bandwidth: _builtins.float
+    @_builtins.property
+    def surfaces(self) -> Global___SurfaceLimits: ...
+    @_builtins.property
+    def bandwidths(self) -> Global___IndiBandwidths: ...
+    @_builtins.property
+    def attitude_gain(self) -> Global___Axes:
+        """Attitude loop Ka and rate loop Kr, 1/s."""
+
+    @_builtins.property
+    def rate_gain(self) -> Global___Axes: ...
+    @_builtins.property
+    def filter(self) -> Global___ObserverBandwidth:
+        """Second-order low-pass on the gyro and on the applied command."""
+
+    @_builtins.property
+    def effectiveness(self) -> Global___EffectivenessMatrix: ...
+    def __init__(
+        self,
+        *,
+        surfaces: Global___SurfaceLimits | None = ...,
+        max_dt: _builtins.float | None = ...,
+        control_period: _builtins.float | None = ...,
+        yaw_mode: Global___YawMode.ValueType = ...,
+        gyro: _builtins.bool | None = ...,
+        bandwidths: Global___IndiBandwidths | None = ...,
+        attitude_gain: Global___Axes | None = ...,
+        rate_gain: Global___Axes | None = ...,
+        filter: Global___ObserverBandwidth | None = ...,
+        effectiveness: Global___EffectivenessMatrix | None = ...,
+        trim_airspeed: _builtins.float | None = ...,
+        reference_filter_bandwidth: _builtins.float | None = ...,
+    ) -> None: ...
+    _HasFieldArgType: _TypeAlias = _typing.Literal["_control_period", b"_control_period", "_gyro", b"_gyro", "_max_dt", b"_max_dt", "_reference_filter_bandwidth", b"_reference_filter_bandwidth", "_trim_airspeed", b"_trim_airspeed", "attitude_gain", b"attitude_gain", "bandwidths", b"bandwidths", "control_period", b"control_period", "effectiveness", b"effectiveness", "filter", b"filter", "gyro", b"gyro", "max_dt", b"max_dt", "rate_gain", b"rate_gain", "reference_filter_bandwidth", b"reference_filter_bandwidth", "surfaces", b"surfaces", "trim_airspeed", b"trim_airspeed"]  # noqa: Y015
+    def HasField(self, field_name: _HasFieldArgType) -> _builtins.bool: ...
+    _ClearFieldArgType: _TypeAlias = _typing.Literal["_control_period", b"_control_period", "_gyro", b"_gyro", "_max_dt", b"_max_dt", "_reference_filter_bandwidth", b"_reference_filter_bandwidth", "_trim_airspeed", b"_trim_airspeed", "attitude_gain", b"attitude_gain", "bandwidths", b"bandwidths", "control_period", b"control_period", "effectiveness", b"effectiveness", "filter", b"filter", "gyro", b"gyro", "max_dt", b"max_dt", "rate_gain", b"rate_gain", "reference_filter_bandwidth", b"reference_filter_bandwidth", "surfaces", b"surfaces", "trim_airspeed", b"trim_airspeed", "yaw_mode", b"yaw_mode"]  # noqa: Y015
+    def ClearField(self, field_name: _ClearFieldArgType) -> None: ...
+    _WhichOneofReturnType__control_period: _TypeAlias = _typing.Literal["control_period"]  # noqa: Y015
+    _WhichOneofArgType__control_period: _TypeAlias = _typing.Literal["_control_period", b"_control_period"]  # noqa: Y015
+    _WhichOneofReturnType__gyro: _TypeAlias = _typing.Literal["gyro"]  # noqa: Y015
+    _WhichOneofArgType__gyro: _TypeAlias = _typing.Literal["_gyro", b"_gyro"]  # noqa: Y015
+    _WhichOneofReturnType__max_dt: _TypeAlias = _typing.Literal["max_dt"]  # noqa: Y015
+    _WhichOneofArgType__max_dt: _TypeAlias = _typing.Literal["_max_dt", b"_max_dt"]  # noqa: Y015
+    _WhichOneofReturnType__reference_filter_bandwidth: _TypeAlias = _typing.Literal["reference_filter_bandwidth"]  # noqa: Y015
+    _WhichOneofArgType__reference_filter_bandwidth: _TypeAlias = _typing.Literal["_reference_filter_bandwidth", b"_reference_filter_bandwidth"]  # noqa: Y015
+    _WhichOneofReturnType__trim_airspeed: _TypeAlias = _typing.Literal["trim_airspeed"]  # noqa: Y015
+    _WhichOneofArgType__trim_airspeed: _TypeAlias = _typing.Literal["_trim_airspeed", b"_trim_airspeed"]  # noqa: Y015
+    @_typing.overload
+    def WhichOneof(self, oneof_group: _WhichOneofArgType__control_period) -> _WhichOneofReturnType__control_period | None: ...
+    @_typing.overload
+    def WhichOneof(self, oneof_group: _WhichOneofArgType__gyro) -> _WhichOneofReturnType__gyro | None: ...
+    @_typing.overload
+    def WhichOneof(self, oneof_group: _WhichOneofArgType__max_dt) -> _WhichOneofReturnType__max_dt | None: ...
+    @_typing.overload
+    def WhichOneof(self, oneof_group: _WhichOneofArgType__reference_filter_bandwidth) -> _WhichOneofReturnType__reference_filter_bandwidth | None: ...
+    @_typing.overload
+    def WhichOneof(self, oneof_group: _WhichOneofArgType__trim_airspeed) -> _WhichOneofReturnType__trim_airspeed | None: ...
+
+Global___IndiConfig: _TypeAlias = IndiConfig  # noqa: Y015
+
+@_typing.final
 class ControllerConfig(_message.Message):
     """The configuration of one session; the set case must match the session's kind."""
 
@@ -1173,24 +1308,28 @@ class ControllerConfig(_message.Message):
     COMPOSITE_FIELD_NUMBER: _builtins.int
     BACKSTEPPING_FIELD_NUMBER: _builtins.int
     CASCADE_FIELD_NUMBER: _builtins.int
+    INDI_FIELD_NUMBER: _builtins.int
     @_builtins.property
     def composite(self) -> Global___CompositeConfig: ...
     @_builtins.property
     def backstepping(self) -> Global___BacksteppingConfig: ...
     @_builtins.property
     def cascade(self) -> Global___CascadeConfig: ...
+    @_builtins.property
+    def indi(self) -> Global___IndiConfig: ...
     def __init__(
         self,
         *,
         composite: Global___CompositeConfig | None = ...,
         backstepping: Global___BacksteppingConfig | None = ...,
         cascade: Global___CascadeConfig | None = ...,
+        indi: Global___IndiConfig | None = ...,
     ) -> None: ...
-    _HasFieldArgType: _TypeAlias = _typing.Literal["backstepping", b"backstepping", "cascade", b"cascade", "composite", b"composite", "kind", b"kind"]  # noqa: Y015
+    _HasFieldArgType: _TypeAlias = _typing.Literal["backstepping", b"backstepping", "cascade", b"cascade", "composite", b"composite", "indi", b"indi", "kind", b"kind"]  # noqa: Y015
     def HasField(self, field_name: _HasFieldArgType) -> _builtins.bool: ...
-    _ClearFieldArgType: _TypeAlias = _typing.Literal["backstepping", b"backstepping", "cascade", b"cascade", "composite", b"composite", "kind", b"kind"]  # noqa: Y015
+    _ClearFieldArgType: _TypeAlias = _typing.Literal["backstepping", b"backstepping", "cascade", b"cascade", "composite", b"composite", "indi", b"indi", "kind", b"kind"]  # noqa: Y015
     def ClearField(self, field_name: _ClearFieldArgType) -> None: ...
-    _WhichOneofReturnType_kind: _TypeAlias = _typing.Literal["composite", "backstepping", "cascade"]  # noqa: Y015
+    _WhichOneofReturnType_kind: _TypeAlias = _typing.Literal["composite", "backstepping", "cascade", "indi"]  # noqa: Y015
     _WhichOneofArgType_kind: _TypeAlias = _typing.Literal["kind", b"kind"]  # noqa: Y015
     def WhichOneof(self, oneof_group: _WhichOneofArgType_kind) -> _WhichOneofReturnType_kind | None: ...
 

@@ -37,6 +37,10 @@ class _ControllerKindEnumTypeWrapper(_enum_type_wrapper._EnumTypeWrapper[_Contro
     """Standard backstepping on the raw measurements (the paper's comparison)."""
     CONTROLLER_KIND_CASCADE: _ControllerKind.ValueType  # 3
     """A PX4-like attitude P + rate PI/FF cascade."""
+    CONTROLLER_KIND_INDI: _ControllerKind.ValueType  # 4
+    """Incremental nonlinear dynamic inversion on the gyro's angular
+    acceleration; needs a rate gyro.
+    """
 
 class ControllerKind(_ControllerKind, metaclass=_ControllerKindEnumTypeWrapper): ...
 
@@ -50,6 +54,10 @@ CONTROLLER_KIND_BACKSTEPPING: ControllerKind.ValueType  # 2
 """Standard backstepping on the raw measurements (the paper's comparison)."""
 CONTROLLER_KIND_CASCADE: ControllerKind.ValueType  # 3
 """A PX4-like attitude P + rate PI/FF cascade."""
+CONTROLLER_KIND_INDI: ControllerKind.ValueType  # 4
+"""Incremental nonlinear dynamic inversion on the gyro's angular
+acceleration; needs a rate gyro.
+"""
 Global___ControllerKind: _TypeAlias = ControllerKind  # noqa: Y015
 
 class _SessionState:
