@@ -195,6 +195,11 @@ fn every_kind_takes_the_vehicle() {
                 assert_eq!(c.surfaces, model.surfaces);
                 assert_eq!(c.control_signs, Axes::new(1.0, -1.0, -1.0));
             }
+            ControllerConfig::Indi(c) => {
+                assert_eq!(c.surfaces, model.surfaces);
+                assert_eq!(c.effectiveness, model.nominal_effectiveness());
+                assert_eq!(c.trim_airspeed, model.trim.airspeed);
+            }
         }
         assert!(Controller::new(&config).is_ok(), "{kind}");
     }

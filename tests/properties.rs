@@ -7,7 +7,8 @@
 //!   then steps exactly like a twin that never saw the bad request.
 //!
 //! The envelope (docs/reliability.md): |roll|, |pitch| <= 1.2 rad, any yaw
-//! in [-pi, pi]; gyro rates within 5 rad/s or absent; airspeed 8 to 60 m/s
+//! in [-pi, pi]; gyro rates within 5 rad/s or absent (present for a kind
+//! that requires them); airspeed 8 to 60 m/s
 //! or absent; reference |roll|, |pitch| <= 0.8 rad, any yaw; reference
 //! rates within 1 rad/s or absent; dt from 0.1 ms to the session's max_dt.
 
@@ -69,8 +70,15 @@ fn envelope_step() -> impl Strategy<Value = (f64, StepInput)> {
         )
 }
 
-fn with_dt((fraction, mut input): (f64, StepInput), max_dt: f64) -> StepInput {
+/// The step for `config`: its time step a fraction of the session's
+/// max_dt, and gyro rates (at rest when drawn absent) for a kind that
+/// requires them, since without them it refuses every step.
+fn with_dt((fraction, mut input): (f64, StepInput), config: &ControllerConfig) -> StepInput {
+    let max_dt = config.max_dt();
     input.dt = (fraction * max_dt).max(1e-4).min(max_dt);
+    if config.kind().requires_gyro() {
+        input.gyro.get_or_insert_with(Vector3::zeros);
+    }
     input
 }
 
@@ -127,7 +135,7 @@ proptest! {
             let mut controller = Controller::new(&config).unwrap();
             let (lo, hi) = surfaces(&config);
             for step in &steps {
-                let input = with_dt(*step, config.max_dt());
+                let input = with_dt(*step, &config);
                 let out = controller.step(&input);
                 prop_assert!(out.is_ok(), "{:?} refused {:?}: {:?}", config.kind(), input, out);
                 let out = out.unwrap();
@@ -148,18 +156,17 @@ proptest! {
         after in proptest::collection::vec(envelope_step(), 1..10),
     ) {
         for config in presets() {
-            let dt = config.max_dt();
             let new = || Session::new("p".into(), "default".into(), Controller::new(&config).unwrap(), None);
             let (mut session, mut twin) = (new(), new());
             let mut sequence = 0;
             for step in &before {
                 sequence += 1;
-                let input = with_dt(*step, dt);
+                let input = with_dt(*step, &config);
                 session.step(sequence, 0, Ok(input)).unwrap();
                 twin.step(sequence, 0, Ok(input)).unwrap();
             }
             let state = format!("{:?}", session.snapshot());
-            let input = spoil(with_dt(after[0], dt), &bad);
+            let input = spoil(with_dt(after[0], &config), &bad);
             let attempt = match bad {
                 Bad::StaleSequence if sequence > 1 => sequence - 1,
                 Bad::ZeroSequence => 0,
@@ -170,7 +177,7 @@ proptest! {
             if attempt == sequence + 1 && matches!(bad, Bad::StaleSequence) {
                 // Nothing was spoiled: a valid step, taken by both.
                 let taken = refused.unwrap();
-                let twin_taken = twin.step(attempt, 0, Ok(with_dt(after[0], dt))).unwrap();
+                let twin_taken = twin.step(attempt, 0, Ok(with_dt(after[0], &config))).unwrap();
                 prop_assert_eq!(taken.output, twin_taken.output);
                 sequence += 1;
             } else {
@@ -179,7 +186,7 @@ proptest! {
             }
             for step in &after[1..] {
                 sequence += 1;
-                let input = with_dt(*step, dt);
+                let input = with_dt(*step, &config);
                 let a = session.step(sequence, 0, Ok(input)).unwrap();
                 let b = twin.step(sequence, 0, Ok(input)).unwrap();
                 prop_assert_eq!(a.output, b.output);

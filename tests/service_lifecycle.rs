@@ -82,6 +82,7 @@ async fn every_kind_and_preset_creates_with_a_full_effective_config() {
         (ControllerKind::Composite, "paper"),
         (ControllerKind::Backstepping, ""),
         (ControllerKind::Cascade, "default"),
+        (ControllerKind::Indi, "default"),
     ] {
         let mut req = create_request("", kind);
         req.preset = preset.into();
@@ -106,6 +107,7 @@ async fn every_kind_and_preset_creates_with_a_full_effective_config() {
             proto::controller_config::Kind::Composite(c) => c.surfaces.unwrap(),
             proto::controller_config::Kind::Backstepping(c) => c.surfaces.unwrap(),
             proto::controller_config::Kind::Cascade(c) => c.surfaces.unwrap(),
+            proto::controller_config::Kind::Indi(c) => c.surfaces.unwrap(),
         };
         let aileron = surfaces.aileron.unwrap();
         assert!(aileron.min.unwrap() < aileron.max.unwrap());

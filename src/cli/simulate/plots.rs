@@ -61,11 +61,13 @@ const MEASURED: Style = style(230, 159, 0, Dash::Dashed(2, 2), 1);
 const GUST: Style = style(204, 121, 167, Dash::Dashed(12, 4), 2);
 const EXCESS: Style = style(213, 94, 0, Dash::Solid, 2);
 /// Per controller kind, in `ControllerKind::ALL` order, so that a kind
-/// looks the same in every figure and every run.
-const CONTROLLERS: [Style; 3] = [
+/// looks the same in every figure and every run (sized by the kinds, so
+/// a new kind cannot compile without a style).
+const CONTROLLERS: [Style; ControllerKind::ALL.len()] = [
     style(0, 114, 178, Dash::Solid, 2),
     style(213, 94, 0, Dash::Dashed(8, 4), 2),
     style(0, 158, 115, Dash::Dashed(2, 3), 2),
+    style(117, 112, 179, Dash::Dashed(10, 2), 2),
 ];
 /// A controller with a name that is no kind.
 const OTHER: Style = style(204, 121, 167, Dash::Dashed(12, 3), 2);
