@@ -239,8 +239,8 @@ fn indi(c: &mut Checker, cfg: &IndiConfig) {
     c.effectiveness("effectiveness", &cfg.effectiveness);
     c.positive("trim_airspeed", cfg.trim_airspeed);
     c.positive("reference_filter_bandwidth", cfg.reference_filter_bandwidth);
-    if cfg.bandwidths.enabled && c.violations.is_empty() {
-        c.violations.extend(crate::tuning::check_indi(cfg));
+    if cfg.bandwidths.enabled && c.is_empty() {
+        c.extend(crate::tuning::check_indi(cfg));
     }
 }
 

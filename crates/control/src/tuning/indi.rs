@@ -18,6 +18,7 @@
 use super::{MAX_STEP_GAIN, RATE_OVER_ATTITUDE};
 use crate::config::{Axes, IndiConfig};
 use crate::error::{Error, FieldViolation, Result, join_path};
+use crate::violations::Violations;
 
 const AXES: [&str; 3] = ["roll", "pitch", "yaw"];
 
@@ -77,30 +78,17 @@ fn requested(cfg: &IndiConfig) -> Vec<FieldViolation> {
             format!("must be finite and >= 1, got {}", b.model_error),
         )];
     }
-    let mut v = Vec::new();
-    let mut positive = |path: String, x: f64| {
-        if !(x.is_finite() && x > 0.0) {
-            v.push(FieldViolation::new(
-                path,
-                format!("must be finite and > 0, got {x}"),
-            ));
-        }
-    };
-    for (name, a) in [
-        ("attitude", &b.attitude),
-        ("rate", &b.rate),
-        ("filter.bandwidth", &b.filter.bandwidth),
-    ] {
-        for (i, axis) in AXES.iter().enumerate() {
-            positive(
-                join_path(&join_path("bandwidths", name), axis),
-                a.vector()[i],
-            );
-        }
-    }
-    positive("bandwidths.filter.damping".into(), b.filter.damping);
-    if !v.is_empty() {
-        return v;
+    let mut checks = Violations::new();
+    checks.axes("bandwidths.attitude", &b.attitude, Violations::positive);
+    checks.axes("bandwidths.rate", &b.rate, Violations::positive);
+    checks.axes(
+        "bandwidths.filter.bandwidth",
+        &b.filter.bandwidth,
+        Violations::positive,
+    );
+    checks.positive("bandwidths.filter.damping", b.filter.damping);
+    if !checks.is_empty() {
+        return checks.into_vec();
     }
     rule_violations(
         &b.attitude,
