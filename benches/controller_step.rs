@@ -20,17 +20,13 @@ fn input(k: usize) -> StepInput {
 
 fn bench(c: &mut Criterion) {
     let inputs: Vec<StepInput> = (0..1000).map(input).collect();
-    for (name, kind) in [
-        ("composite", ControllerKind::Composite),
-        ("backstepping", ControllerKind::Backstepping),
-        ("cascade", ControllerKind::Cascade),
-    ] {
+    for kind in ControllerKind::ALL {
         let mut controller = Controller::new(&preset(kind, "default").unwrap()).unwrap();
         for i in &inputs[..300] {
             controller.step(i).unwrap();
         }
         let mut k = 300;
-        c.bench_function(&format!("step/{name}"), |b| {
+        c.bench_function(&format!("step/{kind}"), |b| {
             b.iter(|| {
                 k = if k + 1 < inputs.len() { k + 1 } else { 300 };
                 black_box(controller.step(black_box(&inputs[k])).unwrap())
