@@ -45,13 +45,7 @@ impl Law for BacksteppingState {
         let r_inv = euler_kinematics_inverse(x1[0], x1[1]);
         let x2 = input.gyro.unwrap_or_else(|| r_inv * euler_rates);
         let (reference, reference_rates) = self.yaw.apply(cfg.yaw_mode, input, cfg.trim_airspeed);
-        let ref_rate = match reference_rates {
-            Some(rates) => {
-                self.reference.set(&reference, &rates);
-                rates
-            }
-            None => self.reference.update(&reference, bw, dt, true),
-        };
+        let ref_rate = self.reference.rates_of(&reference, reference_rates, bw, dt);
         let tracking_error = wrap_vector(x1 - reference);
         let alpha = r_inv * (-cfg.ke1.vector().component_mul(&tracking_error) + ref_rate);
         let alpha_dot = self.alpha.update(&alpha, bw, dt, false);

@@ -83,6 +83,25 @@ impl Differentiator {
         self.primed = true;
     }
 
+    /// The rates of a reference angle `r`: `given` when the caller gives
+    /// them (the state then follows, so a later step without them is
+    /// bumpless), else differentiated at `bandwidth` (yaw wrapped).
+    pub fn rates_of(
+        &mut self,
+        r: &Vector3<f64>,
+        given: Option<Vector3<f64>>,
+        bandwidth: f64,
+        dt: f64,
+    ) -> Vector3<f64> {
+        match given {
+            Some(rates) => {
+                self.set(r, &rates);
+                rates
+            }
+            None => self.update(r, bandwidth, dt, true),
+        }
+    }
+
     /// Filters `r` over `dt` and returns the estimated rate. `wrap_yaw`
     /// treats component 2 as an angle.
     pub fn update(

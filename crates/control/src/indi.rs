@@ -75,15 +75,12 @@ impl Law for IndiState {
         let (u_f, _) = self.command.update(&self.applied, &w, zeta, dt);
 
         let (reference, reference_rates) = self.yaw.apply(cfg.yaw_mode, input, cfg.trim_airspeed);
-        let ref_rate = match reference_rates {
-            Some(rates) => {
-                self.reference.set(&reference, &rates);
-                rates
-            }
-            None => self
-                .reference
-                .update(&reference, cfg.reference_filter_bandwidth, dt, true),
-        };
+        let ref_rate = self.reference.rates_of(
+            &reference,
+            reference_rates,
+            cfg.reference_filter_bandwidth,
+            dt,
+        );
         let ka = cfg.attitude_gain.vector();
         let kr = cfg.rate_gain.vector();
         let hedged = wrap_vector(y - (reference - self.hedge_attitude));

@@ -251,18 +251,12 @@ impl CompositeState {
         let (reference, reference_rates) =
             self.yaw
                 .apply(cfg.yaw_mode, input, cfg.effectiveness.trim_airspeed);
-        let ref_rate = match reference_rates {
-            Some(rates) => {
-                self.reference.set(&reference, &rates);
-                rates
-            }
-            None => self.reference.update(
-                &reference,
-                cfg.tracking.reference_filter_bandwidth,
-                dt,
-                true,
-            ),
-        };
+        let ref_rate = self.reference.rates_of(
+            &reference,
+            reference_rates,
+            cfg.tracking.reference_filter_bandwidth,
+            dt,
+        );
 
         self.reference_acceleration = if self.initialised_command {
             ((ref_rate - self.reference_rates) / dt).norm()
