@@ -18,7 +18,7 @@
 //! bound here is `NO_GYRO_ERROR_BEYOND_DRIFT`, a regression bound on the
 //! measured value (docs/scenario.md, docs/controller.md "No gyro"). The
 //! `paper` preset (Table 2) flies and its numbers are printed as they are.
-//! INDI (issue 14) is held to 0.5 deg on the scenario without the fault.
+//! INDI is held to 0.5 deg on the scenario without the fault.
 
 use skyhold_control::{Axes, ControllerKind, preset};
 use skyhold_sim::{self as sim, Airframe, Scenario, Summary};
@@ -193,7 +193,7 @@ fn paper_preset_flies_and_reports_its_numbers() {
     assert!(c.saturated_fraction.is_finite());
 }
 
-/// Issue 14's acceptance: INDI holds the `paper` scenario without the
+/// INDI's acceptance: it holds the `paper` scenario without the
 /// sensor fault (a controller with no fault observer tracks the drifted
 /// measurement, so the fault would grade the sensor, not the control)
 /// within 0.5 deg on every axis for t in [5, 20] s, over 8 seeds, with its
