@@ -390,6 +390,10 @@ server_options! {
     /// answered is lost in a crash, even for a client that does not replay,
     /// at the cost of a disk write in every answer's latency.
     sync_commit: bool = false, env "SKYHOLD_SYNC_COMMIT", value "BOOL";
+    /// This server's name in a replica set, sent in every response's
+    /// `x-skyhold-replica` header (visible ASCII, no spaces); unset, the
+    /// host name.
+    replica_name: Option<String> = None, env "SKYHOLD_REPLICA_NAME", value "NAME";
 }
 
 impl ServerOptions {
@@ -433,7 +437,42 @@ impl ServerOptions {
         if self.tls_client_ca.is_some() && self.tls_cert.is_none() {
             return Err("tls_client_ca needs tls_cert and tls_key".into());
         }
+        if let Some(name) = &self.replica_name {
+            replica_name_violation(name).map_or(Ok(()), |problem| {
+                Err(format!("replica_name {name:?} {problem}"))
+            })?;
+        }
         Ok(())
+    }
+
+    /// The name this server gives itself in responses: `--replica-name`,
+    /// else the host name (a container's or pod's, so that each replica
+    /// of a StatefulSet names itself without any setting).
+    pub fn replica(&self) -> Result<String, String> {
+        if let Some(name) = &self.replica_name {
+            return Ok(name.clone());
+        }
+        let uname = rustix::system::uname();
+        let host = uname.nodename().to_string_lossy().into_owned();
+        match replica_name_violation(&host) {
+            None => Ok(host),
+            Some(problem) => Err(format!(
+                "the host name {host:?} {problem}: set --replica-name"
+            )),
+        }
+    }
+}
+
+/// Why `name` cannot name a replica: it goes into a response header as is.
+fn replica_name_violation(name: &str) -> Option<&'static str> {
+    if name.is_empty() {
+        Some("is empty")
+    } else if name.len() > 253 {
+        Some("is longer than 253 characters")
+    } else if !name.bytes().all(|b| b.is_ascii_graphic()) {
+        Some("may hold only visible ASCII characters, no spaces")
+    } else {
+        None
     }
 }
 
@@ -478,5 +517,24 @@ mod tests {
         assert!(bad.set("metrics_addr", "9090").is_err());
         bad.set("log_level", "debug").unwrap();
         assert_eq!(bad.log_level.as_deref(), Some("debug"));
+    }
+
+    #[test]
+    fn the_replica_is_named_by_its_setting_or_the_host_and_a_bad_name_is_refused() {
+        let mut options = ServerOptions::default();
+        let host = options
+            .replica()
+            .expect("this host's name is a valid replica name");
+        assert!(!host.is_empty());
+        options.set("replica_name", "replica-1").unwrap();
+        assert!(options.validate().is_ok());
+        assert_eq!(options.replica().unwrap(), "replica-1");
+        options.set("replica_name", "").unwrap();
+        assert_eq!(options.replica().unwrap(), host);
+        for bad in ["two words", "tab\there", "r\u{e9}plica"] {
+            options.set("replica_name", bad).unwrap();
+            let err = options.validate().unwrap_err();
+            assert!(err.starts_with("replica_name "), "{bad:?}: {err}");
+        }
     }
 }

@@ -6,6 +6,7 @@ mod connections;
 mod control_service;
 pub mod convert;
 pub mod methods;
+pub mod replica;
 mod server;
 pub mod status;
 pub mod telemetry;

@@ -18,6 +18,7 @@ use super::concurrency::ConcurrencyLimitLayer;
 use super::connections;
 use super::control_service::ControlService;
 use super::methods::{Methods, SERVED};
+use super::replica::ReplicaLayer;
 use super::telemetry::TelemetryLayer;
 use super::transport::{self, AdmissionLayer, AdmissionLimits, ListenerConfig, TlsFiles};
 use crate::metrics::endpoint::Endpoint;
@@ -121,11 +122,18 @@ pub async fn serve(
         authenticator,
     );
 
+    let replica = options.replica()?;
+    let replica_layer = ReplicaLayer::new(&replica)
+        .map_err(|e| format!("replica name {replica:?} is no header value: {e}"))?;
+    tracing::info!(replica, "answering as this replica");
+
     let methods = Arc::new(Methods::served());
-    // Outermost the telemetry, so that every call is seen, shed ones too;
+    // Outermost the replica's name, on every response the layers make;
+    // then the telemetry, so that every call is seen, shed ones too;
     // then the stream limits (an RPC is counted until its response ends),
     // then the limit on RPCs in their handlers.
     let layers = ServiceBuilder::new()
+        .layer(replica_layer)
         .layer(TelemetryLayer::new(methods.clone(), metrics.clone()))
         .layer(AdmissionLayer::new(AdmissionLimits {
             max_streams: options.max_streams,
