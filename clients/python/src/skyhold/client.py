@@ -17,6 +17,7 @@ from skyhold.errors import AlreadyExists, NotFound, SkyholdError, from_rpc_error
 from skyhold.replay import ReplayLog, is_behind
 from skyhold.result import BatchResult, SessionInfo, StepResult, batch_results
 from skyhold.retry import NO_RETRY, RetryPolicy, call_with_retry, created_by_lost_attempt
+from skyhold.routing import batch_route, replica_of, routed, session_route
 from skyhold.stream import BatchStream, SessionStream, StepStream
 from skyhold.v1 import control_service_pb2 as pb
 from skyhold.v1 import control_service_pb2_grpc as pb_grpc
@@ -38,6 +39,11 @@ class Client:
         retry: how UNAVAILABLE and DEADLINE_EXCEEDED are retried.
         options: extra gRPC channel options.
         channel: an existing channel to use instead (not closed by `close`).
+
+    Behind a router over a replica set (docs/deployment.md), every call
+    carries its routing key (`skyhold.routing`); `last_replica` is the
+    replica that answered the last unary call, and a `SkyholdError` names
+    the one that refused.
     """
 
     def __init__(
@@ -60,6 +66,7 @@ class Client:
         self._owns_channel = channel is None
         self.channel = channel if channel is not None else sync_channel(address, tls, options)
         self.stub = pb_grpc.ControlServiceStub(self.channel)
+        self.last_replica: str | None = None
         # The sessions this client steps, so that every answer (unary, batch
         # or stream) can tell its session how far it is durable.
         self._sessions: weakref.WeakValueDictionary[str, Session] = weakref.WeakValueDictionary()
@@ -82,14 +89,19 @@ class Client:
         method: grpc.UnaryUnaryMultiCallable[_Request, _Response],
         request: _Request,
         *,
+        route: str | None = None,
         retry: RetryPolicy | None = None,
         on_retry: Callable[[SkyholdError], None] | None = None,
     ) -> _Response:
+        metadata = routed(self.metadata, route)
+
         def attempt() -> _Response:
             try:
-                return method(request, timeout=self.timeout, metadata=self.metadata)
+                response, call = method.with_call(request, timeout=self.timeout, metadata=metadata)
             except grpc.RpcError as error:
                 raise from_rpc_error(error) from None
+            self.last_replica = replica_of(call.initial_metadata())
+            return response
 
         return call_with_retry(retry or self.retry, attempt, on_retry=on_retry)
 
@@ -112,7 +124,9 @@ class Client:
         the preset: a nested dict of proto field names
         (`{"tracking": {"ke1": {"roll": 5.0}}}`) or a proto message. Only a
         create with a `session_id` is retried (a server-chosen id could
-        create two sessions).
+        create two sessions), and only one is routed: behind a router, pick
+        the id, or the session may be created on a replica its later calls
+        do not reach.
         """
         request = convert.create_session_request(kind, preset, session_id, config, airframe)
         retried: list[SkyholdError] = []
@@ -120,6 +134,7 @@ class Client:
             response = self._unary(
                 self.stub.CreateSession,
                 request,
+                route=session_route(session_id),
                 retry=None if session_id else NO_RETRY,
                 on_retry=retried.append,
             )
@@ -127,7 +142,8 @@ class Client:
             # The first attempt may have created it before its answer was lost.
             if not retried:
                 raise
-            found = self._unary(self.stub.GetSession, pb.GetSessionRequest(session_id=request.session_id)).session
+            lookup = pb.GetSessionRequest(session_id=request.session_id)
+            found = self._unary(self.stub.GetSession, lookup, route=session_route(session_id)).session
             if not created_by_lost_attempt(found, request):
                 raise
             return Session(self, SessionInfo.from_proto(found))
@@ -140,11 +156,14 @@ class Client:
         return Session(self, self.session_info(session_id))
 
     def session_info(self, session_id: str) -> SessionInfo:
-        response = self._unary(self.stub.GetSession, pb.GetSessionRequest(session_id=session_id))
+        response = self._unary(
+            self.stub.GetSession, pb.GetSessionRequest(session_id=session_id), route=session_route(session_id)
+        )
         return SessionInfo.from_proto(response.session)
 
     def list_sessions(self, *, page_size: int = 100) -> Iterator[SessionInfo]:
-        """Every session on the server, in id order, fetched a page at a time."""
+        """Every session on the server, in id order, fetched a page at a time
+        (behind a router: on the replica that an empty route reaches)."""
         token = ""
         while True:
             response = self._unary(
@@ -157,14 +176,19 @@ class Client:
                 return
 
     def reset_session(self, session_id: str) -> SessionInfo:
-        response = self._unary(self.stub.ResetSession, pb.ResetSessionRequest(session_id=session_id))
+        response = self._unary(
+            self.stub.ResetSession, pb.ResetSessionRequest(session_id=session_id), route=session_route(session_id)
+        )
         return SessionInfo.from_proto(response.session)
 
     def delete_session(self, session_id: str) -> None:
         retried: list[SkyholdError] = []
         try:
             self._unary(
-                self.stub.DeleteSession, pb.DeleteSessionRequest(session_id=session_id), on_retry=retried.append
+                self.stub.DeleteSession,
+                pb.DeleteSessionRequest(session_id=session_id),
+                route=session_route(session_id),
+                on_retry=retried.append,
             )
         except NotFound:
             # A retried delete finds the session gone if the first attempt took.
@@ -175,7 +199,7 @@ class Client:
 
     def send_step(self, request: pb.StepRequest) -> StepResult:
         """Sends one prepared `StepRequest` (retried with its sequence number)."""
-        result = StepResult.from_proto(self._unary(self.stub.Step, request))
+        result = StepResult.from_proto(self._unary(self.stub.Step, request, route=session_route(request.session_id)))
         self._settle(result.raw)
         return result
 
@@ -184,27 +208,37 @@ class Client:
         if session is not None:
             session._settle(response)
 
-    def step_batch(self, requests: Iterable[pb.StepRequest], *, return_errors: bool = False) -> list[BatchResult]:
+    def step_batch(
+        self, requests: Iterable[pb.StepRequest], *, return_errors: bool = False, route: str | None = None
+    ) -> list[BatchResult]:
         """Steps many sessions in one message; requests come from `Session.request`.
 
         Returns one result per request, in order. A failed item raises its
         typed exception (with `.index`) unless `return_errors`, which puts the
         exception in its place instead; the other items have stepped either way.
+        `route` is the batch's routing key behind a router (the formation id
+        its sessions were created under; default: the first session's id).
         """
         request = pb.StepBatchRequest(steps=list(requests))
-        response = self._unary(self.stub.StepBatch, request)
+        response = self._unary(self.stub.StepBatch, request, route=batch_route(request.steps, route))
         for item in response.results:
             if item.WhichOneof("result") == "step":
                 self._settle(item.step)
         return batch_results(response, len(request.steps), return_errors)
 
-    def stream(self, *, step_timeout: float | None = None, stream_timeout: float = 3600.0) -> StepStream:
-        """A lockstep stream for steps of any sessions (`StepStream.step`)."""
-        return StepStream(self, step_timeout=step_timeout, stream_timeout=stream_timeout)
+    def stream(
+        self, *, step_timeout: float | None = None, stream_timeout: float = 3600.0, route: str | None = None
+    ) -> StepStream:
+        """A lockstep stream for steps of any sessions (`StepStream.step`),
+        routed by `route` (default: the session of its first step)."""
+        return StepStream(self, step_timeout=step_timeout, stream_timeout=stream_timeout, route=route)
 
-    def batch_stream(self, *, step_timeout: float | None = None, stream_timeout: float = 3600.0) -> BatchStream:
-        """A lockstep stream of batches (`BatchStream.step_batch`)."""
-        return BatchStream(self, step_timeout=step_timeout, stream_timeout=stream_timeout)
+    def batch_stream(
+        self, *, step_timeout: float | None = None, stream_timeout: float = 3600.0, route: str | None = None
+    ) -> BatchStream:
+        """A lockstep stream of batches (`BatchStream.step_batch`), routed by
+        `route` (default: the first session of its first batch)."""
+        return BatchStream(self, step_timeout=step_timeout, stream_timeout=stream_timeout, route=route)
 
 
 class Session:

@@ -15,6 +15,7 @@ from typing import NamedTuple, cast
 import grpc
 from google.rpc import error_details_pb2, status_pb2
 
+from skyhold.routing import replica_of
 from skyhold.v1 import types_pb2
 
 STATUS_DETAILS_KEY = "grpc-status-details-bin"
@@ -38,9 +39,12 @@ class SkyholdError(Exception):
         field_violations: every `(field, description)` the server named.
         status: the parsed `google.rpc.Status`, when the server sent one.
         index: for a batch item, its position in the request; else None.
+        replica: the replica that refused the call (its `x-skyhold-replica`),
+            when the server named one; None for a batch or stream item.
     """
 
     code: grpc.StatusCode = grpc.StatusCode.UNKNOWN
+    replica: str | None = None
 
     def __init__(
         self,
@@ -197,7 +201,25 @@ def from_rpc_error(error: grpc.RpcError) -> SkyholdError:
     status = parse_status_details(trailers)
     violations = violations_of_status(status) if status is not None else []
     exc = make_error(code, details, violations, status=status)
+    headers = error.initial_metadata() if hasattr(error, "initial_metadata") else None
+    exc.replica = replica_of(cast("Iterable[tuple[str, object]] | None", headers), trailers)
     exc.__cause__ = error
+    return exc
+
+
+def from_stream_error(error: grpc.RpcError) -> SkyholdError:
+    """As `from_rpc_error`, for a lockstep stream: a stream reset in the
+    middle (RST_STREAM, which gRPC reports as INTERNAL) is UNAVAILABLE, so
+    that the stream is reopened. That is what a proxy does when the replica
+    behind it dies; the server itself answers an error in the stream or in
+    its trailers, never with a reset. Reopening is safe: the pending step is
+    resent with its sequence number."""
+    exc = from_rpc_error(error)
+    if exc.code == grpc.StatusCode.INTERNAL and "RST_STREAM" in exc.details:
+        reset = Unavailable(f"the stream was reset on its way (a proxy lost its backend?): {exc.details}")
+        reset.replica = exc.replica
+        reset.__cause__ = error
+        return reset
     return exc
 
 

@@ -247,8 +247,9 @@ class LocalServer:
         self.address = None
         return process.returncode
 
-    def stop(self, timeout: float = 10.0) -> int | None:
-        """Sends SIGTERM, waits up to `timeout` (then SIGKILL); returns the exit code."""
+    def terminate(self, timeout: float = 10.0) -> int | None:
+        """Sends SIGTERM (a graceful drain), waits up to `timeout` (then
+        SIGKILL); returns the exit code. `start()` runs the server again."""
         process, self.process = self.process, None
         if process is None:
             return None
@@ -259,5 +260,11 @@ class LocalServer:
             except subprocess.TimeoutExpired:
                 process.kill()
                 process.wait()
-        self._log.close()
+        self.address = None
         return process.returncode
+
+    def stop(self, timeout: float = 10.0) -> int | None:
+        """As `terminate`, for good: the log is closed."""
+        code = self.terminate(timeout)
+        self._log.close()
+        return code

@@ -1,5 +1,9 @@
 """Lockstep bidirectional streams: one request out, its response back, in order.
 
+A stream is routed by one key for its whole life (`skyhold.routing`): the
+caller's `route`, else the session of its first step, so a reopened stream
+goes back to the replica that holds its sessions.
+
 A stream that fails with UNAVAILABLE or DEADLINE_EXCEEDED (or whose step waits
 longer than `step_timeout`) is reopened and the pending request resent with
 its sequence number unchanged, so the server answers it from its cache if it
@@ -17,10 +21,11 @@ from typing import TYPE_CHECKING, Generic, Protocol, TypeVar, cast
 import grpc
 
 from skyhold.convert import Vector, fill_step_request
-from skyhold.errors import Cancelled, DeadlineExceeded, SkyholdError, Unavailable, from_rpc_error
+from skyhold.errors import Cancelled, DeadlineExceeded, SkyholdError, Unavailable, from_stream_error
 from skyhold.replay import is_behind
 from skyhold.result import BatchResult, StepResult, batch_results, stream_result
 from skyhold.retry import call_with_retry
+from skyhold.routing import batch_route, check_route, replica_of, routed, session_route
 from skyhold.v1 import control_service_pb2 as pb
 
 if TYPE_CHECKING:
@@ -43,6 +48,8 @@ class _StreamCall(Protocol[_Answer]):
 
     def add_done_callback(self, fn: Callable[[object], None]) -> None: ...
 
+    def initial_metadata(self) -> Iterable[tuple[str, object]] | None: ...
+
 
 class _Lockstep(Generic[_Request, _Response]):
     """One bidirectional call driven in lockstep, reopened on transient failure."""
@@ -53,8 +60,13 @@ class _Lockstep(Generic[_Request, _Response]):
         method: grpc.StreamStreamMultiCallable[_Request, _Response],
         step_timeout: float | None,
         stream_timeout: float,
+        route: str | None,
     ) -> None:
         self._client = client
+        self.route = check_route(route)
+        # The replica of the call open now, read from its headers once.
+        self.replica: str | None = None
+        self._replica_read = False
         self._method = method
         self.step_timeout = float(step_timeout if step_timeout is not None else client.timeout)
         if not self.step_timeout > 0 or not stream_timeout > 0:
@@ -75,8 +87,10 @@ class _Lockstep(Generic[_Request, _Response]):
     def _open(self) -> None:
         self._requests = queue.SimpleQueue()
         requests = iter(self._requests.get, None)
-        call = self._method(requests, timeout=self._stream_timeout, metadata=self._client.metadata)
+        metadata = routed(self._client.metadata, self.route)
+        call = self._method(requests, timeout=self._stream_timeout, metadata=metadata)
         self._call = cast("_StreamCall[_Response]", call)
+        self._replica_read = False
         if self._watchdog is None:
             self._watchdog = threading.Thread(target=self._watch, name="skyhold-stream-watchdog", daemon=True)
             self._watchdog.start()
@@ -99,6 +113,11 @@ class _Lockstep(Generic[_Request, _Response]):
             self._call.cancel()
         self._call = None
         self._requests = None
+
+    def route_by(self, route: str | None) -> None:
+        """Routes the stream by `route` unless it has a route already."""
+        if self.route is None:
+            self.route = route
 
     def exchange(self, message: _Request) -> _Response:
         with self._exchange_lock:
@@ -135,7 +154,12 @@ class _Lockstep(Generic[_Request, _Response]):
         self._waiting_since = _monotonic()
         requests.put(message)
         try:
-            return next(call)
+            answer = next(call)
+            if not self._replica_read:
+                # The headers came before the first answer: no wait.
+                self.replica = replica_of(call.initial_metadata())
+                self._replica_read = True
+            return answer
         except StopIteration:
             self._drop()
             raise Unavailable("the server ended the stream") from None
@@ -146,7 +170,7 @@ class _Lockstep(Generic[_Request, _Response]):
                 raise DeadlineExceeded(f"no answer within step_timeout={self.step_timeout} s") from None
             if self._closed.is_set():
                 raise Cancelled("the stream was closed") from None
-            raise from_rpc_error(error) from None
+            raise from_stream_error(error) from None
         finally:
             self._waiting_since = None
 
@@ -180,6 +204,7 @@ def _step(
 ) -> StepResult:
     # The request is built inside its stream message rather than built and
     # copied in: `Session.request` followed by `send` costs twice as much.
+    lockstep.route_by(session_route(session.session_id))
     message = pb.StepStreamRequest()
     session_id, sequence = session.session_id, session.take_sequence()
     fill_step_request(message.step, session_id, sequence, dt, attitude, reference, gyro, airspeed, reference_rates)
@@ -202,10 +227,18 @@ def _step(
 
 
 class StepStream:
-    """A lockstep `StepStream` that may carry steps of any sessions."""
+    """A lockstep `StepStream` that may carry steps of any sessions, routed
+    by `route` (default: the session of its first step)."""
 
-    def __init__(self, client: Client, *, step_timeout: float | None = None, stream_timeout: float = 3600.0) -> None:
-        self._lockstep = _Lockstep(client, client.stub.StepStream, step_timeout, stream_timeout)
+    def __init__(
+        self,
+        client: Client,
+        *,
+        step_timeout: float | None = None,
+        stream_timeout: float = 3600.0,
+        route: str | None = None,
+    ) -> None:
+        self._lockstep = _Lockstep(client, client.stub.StepStream, step_timeout, stream_timeout, route)
 
     def __enter__(self) -> StepStream:
         return self
@@ -218,8 +251,14 @@ class StepStream:
         """How many times a step was resent on a reopened stream."""
         return self._lockstep.reconnects
 
+    @property
+    def replica(self) -> str | None:
+        """The replica answering this stream (its `x-skyhold-replica`)."""
+        return self._lockstep.replica
+
     def send(self, request: pb.StepRequest) -> StepResult:
         """Sends one prepared request (see `Session.request`) and waits for its answer."""
+        self._lockstep.route_by(session_route(request.session_id))
         response = self._lockstep.exchange(pb.StepStreamRequest(step=request))
         result = stream_result(request.session_id, request.sequence, response)
         self._lockstep._client._settle(result.raw)
@@ -248,7 +287,12 @@ class SessionStream:
 
     def __init__(self, session: Session, *, step_timeout: float | None = None, stream_timeout: float = 3600.0) -> None:
         self.session = session
-        self._stream = StepStream(session.client, step_timeout=step_timeout, stream_timeout=stream_timeout)
+        self._stream = StepStream(
+            session.client,
+            step_timeout=step_timeout,
+            stream_timeout=stream_timeout,
+            route=session_route(session.session_id),
+        )
         self._lockstep = self._stream._lockstep
 
     def __enter__(self) -> SessionStream:
@@ -260,6 +304,11 @@ class SessionStream:
     @property
     def reconnects(self) -> int:
         return self._stream.reconnects
+
+    @property
+    def replica(self) -> str | None:
+        """The replica answering this stream (its `x-skyhold-replica`)."""
+        return self._stream.replica
 
     def send(self, request: pb.StepRequest) -> StepResult:
         return self._stream.send(request)
@@ -282,10 +331,18 @@ class SessionStream:
 
 
 class BatchStream:
-    """A lockstep `StepBatchStream`: one batch out, its results back."""
+    """A lockstep `StepBatchStream`: one batch out, its results back; routed
+    by `route` (default: the first session of its first batch)."""
 
-    def __init__(self, client: Client, *, step_timeout: float | None = None, stream_timeout: float = 3600.0) -> None:
-        self._lockstep = _Lockstep(client, client.stub.StepBatchStream, step_timeout, stream_timeout)
+    def __init__(
+        self,
+        client: Client,
+        *,
+        step_timeout: float | None = None,
+        stream_timeout: float = 3600.0,
+        route: str | None = None,
+    ) -> None:
+        self._lockstep = _Lockstep(client, client.stub.StepBatchStream, step_timeout, stream_timeout, route)
 
     def __enter__(self) -> BatchStream:
         return self
@@ -293,9 +350,15 @@ class BatchStream:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
+    @property
+    def replica(self) -> str | None:
+        """The replica answering this stream (its `x-skyhold-replica`)."""
+        return self._lockstep.replica
+
     def step_batch(self, requests: Iterable[pb.StepRequest], *, return_errors: bool = False) -> list[BatchResult]:
         """As `Client.step_batch`, over this stream."""
         batch = pb.StepBatchRequest(steps=list(requests))
+        self._lockstep.route_by(batch_route(batch.steps, None))
         response = self._lockstep.exchange(pb.StepBatchStreamRequest(batch=batch))
         for item in response.batch.results:
             if item.WhichOneof("result") == "step":

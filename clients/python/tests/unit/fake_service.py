@@ -19,6 +19,7 @@ from google.protobuf import any_pb2
 from google.rpc import code_pb2, error_details_pb2, status_pb2
 from grpc_status import rpc_status
 
+from skyhold.routing import REPLICA_HEADER
 from skyhold.v1 import control_service_pb2 as pb
 from skyhold.v1 import control_service_pb2_grpc as pb_grpc
 from skyhold.v1 import types_pb2
@@ -62,7 +63,13 @@ class FakeService(pb_grpc.ControlServiceServicer):
     received: list[pb.StepRequest] = field(default_factory=list)
     metadata_seen: list[tuple[tuple[str, str], ...]] = field(default_factory=list)
     streams_opened: int = 0
+    replica: str = "fake-replica"
     lock: threading.Lock = field(default_factory=threading.Lock)
+
+    def _seen(self, context: grpc.ServicerContext) -> None:
+        """Keeps the call's metadata and names the replica, as the server does."""
+        self.metadata_seen.append(tuple(context.invocation_metadata()))
+        context.send_initial_metadata(((REPLICA_HEADER, self.replica),))
 
     def _fault(self) -> Optional[Fault]:
         with self.lock:
@@ -97,7 +104,7 @@ class FakeService(pb_grpc.ControlServiceServicer):
     # Unary -------------------------------------------------------------------
 
     def CreateSession(self, request, context):
-        self.metadata_seen.append(tuple(context.invocation_metadata()))
+        self._seen(context)
         fault = self._fault()
         if request.session_id in self.sessions:
             context.abort_with_status(rich_status(grpc.StatusCode.ALREADY_EXISTS, "exists", [("session_id", "taken")]))
@@ -117,6 +124,7 @@ class FakeService(pb_grpc.ControlServiceServicer):
         return pb.CreateSessionResponse(session=self.sessions[session_id].info)
 
     def GetSession(self, request, context):
+        self._seen(context)
         session = self.sessions.get(request.session_id)
         if session is None:
             context.abort_with_status(rich_status(grpc.StatusCode.NOT_FOUND, "not found", []))
@@ -145,7 +153,7 @@ class FakeService(pb_grpc.ControlServiceServicer):
         return pb.DeleteSessionResponse()
 
     def Step(self, request, context):
-        self.metadata_seen.append(tuple(context.invocation_metadata()))
+        self._seen(context)
         fault = self._fault()
         if fault is not None and fault.stall:
             time.sleep(fault.stall)
@@ -159,6 +167,10 @@ class FakeService(pb_grpc.ControlServiceServicer):
         return response
 
     def StepBatch(self, request, context):
+        self._seen(context)
+        return self._batch(request)
+
+    def _batch(self, request: pb.StepBatchRequest) -> pb.StepBatchResponse:
         results = []
         for step in request.steps:
             response, status = self._apply(step)
@@ -173,6 +185,7 @@ class FakeService(pb_grpc.ControlServiceServicer):
     # Streams -----------------------------------------------------------------
 
     def StepStream(self, request_iterator, context):
+        self._seen(context)
         with self.lock:
             self.streams_opened += 1
         for item in request_iterator:
@@ -192,6 +205,11 @@ class FakeService(pb_grpc.ControlServiceServicer):
                 error = types_pb2.StepError(code=status.code.value[0], message=status.details)
                 error.field_violations.add(field="dt", description="must be positive")
                 yield pb.StepStreamResponse(error=error)
+
+    def StepBatchStream(self, request_iterator, context):
+        self._seen(context)
+        for item in request_iterator:
+            yield pb.StepBatchStreamResponse(batch=self._batch(item.batch))
 
 
 class FakeServer:

@@ -18,6 +18,7 @@ from skyhold.errors import AlreadyExists, NotFound, SkyholdError, from_rpc_error
 from skyhold.replay import ReplayLog, is_behind
 from skyhold.result import BatchResult, SessionInfo, StepResult, batch_results
 from skyhold.retry import NO_RETRY, RetryPolicy, call_with_retry_async, created_by_lost_attempt
+from skyhold.routing import batch_route, replica_of, routed, session_route
 from skyhold.v1 import control_service_pb2 as pb
 from skyhold.v1 import control_service_pb2_grpc as pb_grpc
 
@@ -49,6 +50,7 @@ class AsyncClient:
         self._owns_channel = channel is None
         self.channel = channel if channel is not None else aio_channel(address, tls, options)
         self.stub = pb_grpc.ControlServiceStub(self.channel)
+        self.last_replica: str | None = None
         # As `Client._sessions`: every answer tells its session how far it is durable.
         self._sessions: weakref.WeakValueDictionary[str, AsyncSession] = weakref.WeakValueDictionary()
 
@@ -70,12 +72,18 @@ class AsyncClient:
         method: grpc.aio.UnaryUnaryMultiCallable[_Request, _Response],
         request: _Request,
         *,
+        route: str | None = None,
         retry: RetryPolicy | None = None,
         on_retry: Callable[[SkyholdError], None] | None = None,
     ) -> _Response:
+        metadata = routed(self.metadata, route)
+
         async def attempt() -> _Response:
+            call = method(request, timeout=self.timeout, metadata=metadata)
             try:
-                return await method(request, timeout=self.timeout, metadata=self.metadata)
+                response = await call
+                self.last_replica = replica_of(await call.initial_metadata())
+                return response
             except grpc.RpcError as error:
                 raise from_rpc_error(error) from None
 
@@ -103,6 +111,7 @@ class AsyncClient:
             response = await self._unary(
                 self.stub.CreateSession,
                 request,
+                route=session_route(session_id),
                 retry=None if session_id else NO_RETRY,
                 on_retry=retried.append,
             )
@@ -110,7 +119,7 @@ class AsyncClient:
             if not retried:
                 raise
             lookup = pb.GetSessionRequest(session_id=request.session_id)
-            found = (await self._unary(self.stub.GetSession, lookup)).session
+            found = (await self._unary(self.stub.GetSession, lookup, route=session_route(session_id))).session
             if not created_by_lost_attempt(found, request):
                 raise
             return AsyncSession(self, SessionInfo.from_proto(found))
@@ -125,7 +134,9 @@ class AsyncClient:
         return _PendingSession(attach)
 
     async def session_info(self, session_id: str) -> SessionInfo:
-        response = await self._unary(self.stub.GetSession, pb.GetSessionRequest(session_id=session_id))
+        response = await self._unary(
+            self.stub.GetSession, pb.GetSessionRequest(session_id=session_id), route=session_route(session_id)
+        )
         return SessionInfo.from_proto(response.session)
 
     async def list_sessions(self, *, page_size: int = 100) -> AsyncIterator[SessionInfo]:
@@ -142,21 +153,28 @@ class AsyncClient:
                 return
 
     async def reset_session(self, session_id: str) -> SessionInfo:
-        response = await self._unary(self.stub.ResetSession, pb.ResetSessionRequest(session_id=session_id))
+        response = await self._unary(
+            self.stub.ResetSession, pb.ResetSessionRequest(session_id=session_id), route=session_route(session_id)
+        )
         return SessionInfo.from_proto(response.session)
 
     async def delete_session(self, session_id: str) -> None:
         retried: list[SkyholdError] = []
         try:
             await self._unary(
-                self.stub.DeleteSession, pb.DeleteSessionRequest(session_id=session_id), on_retry=retried.append
+                self.stub.DeleteSession,
+                pb.DeleteSessionRequest(session_id=session_id),
+                route=session_route(session_id),
+                on_retry=retried.append,
             )
         except NotFound:
             if not retried:
                 raise
 
     async def send_step(self, request: pb.StepRequest) -> StepResult:
-        result = StepResult.from_proto(await self._unary(self.stub.Step, request))
+        result = StepResult.from_proto(
+            await self._unary(self.stub.Step, request, route=session_route(request.session_id))
+        )
         self._settle(result.raw)
         return result
 
@@ -165,20 +183,26 @@ class AsyncClient:
         if session is not None:
             session._replay.settled(response)
 
-    async def step_batch(self, requests: Iterable[pb.StepRequest], *, return_errors: bool = False) -> list[BatchResult]:
+    async def step_batch(
+        self, requests: Iterable[pb.StepRequest], *, return_errors: bool = False, route: str | None = None
+    ) -> list[BatchResult]:
         """As `Client.step_batch`."""
         request = pb.StepBatchRequest(steps=list(requests))
-        response = await self._unary(self.stub.StepBatch, request)
+        response = await self._unary(self.stub.StepBatch, request, route=batch_route(request.steps, route))
         for item in response.results:
             if item.WhichOneof("result") == "step":
                 self._settle(item.step)
         return batch_results(response, len(request.steps), return_errors)
 
-    def stream(self, *, step_timeout: float | None = None, stream_timeout: float = 3600.0) -> AsyncStepStream:
-        return AsyncStepStream(self, step_timeout=step_timeout, stream_timeout=stream_timeout)
+    def stream(
+        self, *, step_timeout: float | None = None, stream_timeout: float = 3600.0, route: str | None = None
+    ) -> AsyncStepStream:
+        return AsyncStepStream(self, step_timeout=step_timeout, stream_timeout=stream_timeout, route=route)
 
-    def batch_stream(self, *, step_timeout: float | None = None, stream_timeout: float = 3600.0) -> AsyncBatchStream:
-        return AsyncBatchStream(self, step_timeout=step_timeout, stream_timeout=stream_timeout)
+    def batch_stream(
+        self, *, step_timeout: float | None = None, stream_timeout: float = 3600.0, route: str | None = None
+    ) -> AsyncBatchStream:
+        return AsyncBatchStream(self, step_timeout=step_timeout, stream_timeout=stream_timeout, route=route)
 
 
 class _PendingSession:

@@ -13,10 +13,11 @@ from typing import TYPE_CHECKING, Generic, TypeVar, cast
 import grpc
 
 from skyhold.convert import Vector, fill_step_request
-from skyhold.errors import DeadlineExceeded, SkyholdError, Unavailable, from_rpc_error
+from skyhold.errors import DeadlineExceeded, SkyholdError, Unavailable, from_stream_error
 from skyhold.replay import is_behind
 from skyhold.result import BatchResult, StepResult, batch_results, stream_result
 from skyhold.retry import call_with_retry_async
+from skyhold.routing import batch_route, check_route, replica_of, routed, session_route
 from skyhold.v1 import control_service_pb2 as pb
 
 if TYPE_CHECKING:
@@ -43,8 +44,13 @@ class _AsyncLockstep(Generic[_Request, _Response]):
         method: grpc.aio.StreamStreamMultiCallable[_Request, _Response],
         step_timeout: float | None,
         stream_timeout: float,
+        route: str | None,
     ) -> None:
         self._client = client
+        self.route = check_route(route)
+        # The replica of the call open now, read from its headers once.
+        self.replica: str | None = None
+        self._replica_read = False
         self._method = method
         self.step_timeout = float(step_timeout if step_timeout is not None else client.timeout)
         if not self.step_timeout > 0 or not stream_timeout > 0:
@@ -60,6 +66,11 @@ class _AsyncLockstep(Generic[_Request, _Response]):
             self._call.cancel()
         self._call = None
 
+    def route_by(self, route: str | None) -> None:
+        """Routes the stream by `route` unless it has a route already."""
+        if self.route is None:
+            self.route = route
+
     async def exchange(self, message: _Request) -> _Response:
         async with self._lock:
             if self._closed:
@@ -72,21 +83,28 @@ class _AsyncLockstep(Generic[_Request, _Response]):
                     self.reconnects += 1
                 first = False
                 if self._call is None:
-                    self._call = self._method(timeout=self._stream_timeout, metadata=self._client.metadata)
+                    metadata = routed(self._client.metadata, self.route)
+                    self._call = self._method(timeout=self._stream_timeout, metadata=metadata)
+                    self._replica_read = False
+                call = self._call
                 try:
-                    response = await _bounded(self._exchange_once(self._call, message), self.step_timeout)
+                    response = await _bounded(self._exchange_once(call, message), self.step_timeout)
                 except (asyncio.TimeoutError, TimeoutError):
                     self._drop()
                     raise DeadlineExceeded(f"no answer within step_timeout={self.step_timeout} s") from None
                 except grpc.RpcError as error:
                     self._drop()
-                    raise from_rpc_error(error) from None
+                    raise from_stream_error(error) from None
                 except asyncio.InvalidStateError:
                     self._drop()
                     raise Unavailable("the stream had already ended") from None
                 if response is grpc.aio.EOF:
                     self._drop()
                     raise Unavailable("the server ended the stream")
+                if not self._replica_read:
+                    # The headers came before the first answer: no wait.
+                    self.replica = replica_of(await call.initial_metadata())
+                    self._replica_read = True
                 # grpc-stubs types a read as `object` (EOF's type) or the answer.
                 return cast(_Response, response)
 
@@ -117,9 +135,14 @@ class AsyncStepStream:
     """The asyncio form of `StepStream` (`async with`)."""
 
     def __init__(
-        self, client: AsyncClient, *, step_timeout: float | None = None, stream_timeout: float = 3600.0
+        self,
+        client: AsyncClient,
+        *,
+        step_timeout: float | None = None,
+        stream_timeout: float = 3600.0,
+        route: str | None = None,
     ) -> None:
-        self._lockstep = _AsyncLockstep(client, client.stub.StepStream, step_timeout, stream_timeout)
+        self._lockstep = _AsyncLockstep(client, client.stub.StepStream, step_timeout, stream_timeout, route)
 
     async def __aenter__(self) -> AsyncStepStream:
         return self
@@ -131,7 +154,13 @@ class AsyncStepStream:
     def reconnects(self) -> int:
         return self._lockstep.reconnects
 
+    @property
+    def replica(self) -> str | None:
+        """As `StepStream.replica`."""
+        return self._lockstep.replica
+
     async def send(self, request: pb.StepRequest) -> StepResult:
+        self._lockstep.route_by(session_route(request.session_id))
         response = await self._lockstep.exchange(pb.StepStreamRequest(step=request))
         result = stream_result(request.session_id, request.sequence, response)
         self._lockstep._client._settle(result.raw)
@@ -149,6 +178,7 @@ class AsyncStepStream:
         reference_rates: Vector | None = None,
     ) -> StepResult:
         # Built inside its stream message, as `StepStream.step` does.
+        self._lockstep.route_by(session_route(session.session_id))
         message = pb.StepStreamRequest()
         session_id, sequence = session.session_id, session.take_sequence()
         fill_step_request(message.step, session_id, sequence, dt, attitude, reference, gyro, airspeed, reference_rates)
@@ -173,7 +203,12 @@ class AsyncSessionStream:
         self, session: AsyncSession, *, step_timeout: float | None = None, stream_timeout: float = 3600.0
     ) -> None:
         self.session = session
-        self._stream = AsyncStepStream(session.client, step_timeout=step_timeout, stream_timeout=stream_timeout)
+        self._stream = AsyncStepStream(
+            session.client,
+            step_timeout=step_timeout,
+            stream_timeout=stream_timeout,
+            route=session_route(session.session_id),
+        )
 
     async def __aenter__(self) -> AsyncSessionStream:
         return self
@@ -184,6 +219,10 @@ class AsyncSessionStream:
     @property
     def reconnects(self) -> int:
         return self._stream.reconnects
+
+    @property
+    def replica(self) -> str | None:
+        return self._stream.replica
 
     async def send(self, request: pb.StepRequest) -> StepResult:
         return await self._stream.send(request)
@@ -210,9 +249,14 @@ class AsyncBatchStream:
     """The asyncio form of `BatchStream` (`async with`)."""
 
     def __init__(
-        self, client: AsyncClient, *, step_timeout: float | None = None, stream_timeout: float = 3600.0
+        self,
+        client: AsyncClient,
+        *,
+        step_timeout: float | None = None,
+        stream_timeout: float = 3600.0,
+        route: str | None = None,
     ) -> None:
-        self._lockstep = _AsyncLockstep(client, client.stub.StepBatchStream, step_timeout, stream_timeout)
+        self._lockstep = _AsyncLockstep(client, client.stub.StepBatchStream, step_timeout, stream_timeout, route)
 
     async def __aenter__(self) -> AsyncBatchStream:
         return self
@@ -220,8 +264,13 @@ class AsyncBatchStream:
     async def __aexit__(self, *exc: object) -> None:
         await self.close()
 
+    @property
+    def replica(self) -> str | None:
+        return self._lockstep.replica
+
     async def step_batch(self, requests: Iterable[pb.StepRequest], *, return_errors: bool = False) -> list[BatchResult]:
         batch = pb.StepBatchRequest(steps=list(requests))
+        self._lockstep.route_by(batch_route(batch.steps, None))
         response = await self._lockstep.exchange(pb.StepBatchStreamRequest(batch=batch))
         for item in response.batch.results:
             if item.WhichOneof("result") == "step":
