@@ -8,6 +8,7 @@
 #   make sweep   every JSBSim model of the wheel and the MuJoCo Aerosonde (docs/closed_loops.md)
 #   make image   the container image, from a static binary built here (podman, no pull)
 #   make test-container  the image run read-only as non-root, tested (docs/deployment.md)
+#   make test-cluster    three replicas behind nginx, a SIGKILL and a drain (docs/deployment.md)
 #
 # Everything shares one release build in target/: clippy, the Rust tests, the
 # binary the tests start and the server the Python tests start.
@@ -19,7 +20,7 @@ TOOLS := target/tools
 BUF_VERSION := 1.76.0
 BUF := $(TOOLS)/node_modules/.bin/buf
 
-.PHONY: all build test rust-test python-test ci fmt-check clippy python-lint check-layers buf-lint buf-breaking serve bench fuzz fuzz-build fuzz-ci soak soak-ci sweep static image test-container
+.PHONY: all build test rust-test python-test test-cluster deploy-check ci fmt-check clippy python-lint check-layers buf-lint buf-breaking serve bench fuzz fuzz-build fuzz-ci soak soak-ci sweep static image test-container
 
 all: build
 
@@ -42,7 +43,19 @@ python-test:
 		echo "clients/python has no Makefile: Python client tests skipped"; \
 	fi
 
-ci: fmt-check check-layers buf-lint buf-breaking clippy python-lint test fuzz-ci soak-ci
+# The replica set behind nginx (clients/python/tests/cluster/), on the same
+# release binary as the Python tests.
+test-cluster:
+	$(CARGO) test --release --workspace --no-run
+	SKYHOLD_BIN=$(CURDIR)/target/release/skyhold $(MAKE) -C clients/python cluster
+
+# deploy/kubernetes/ against the Kubernetes API's schemas, offline, with the
+# kubernetes-validate the Python client's venv installs.
+deploy-check:
+	$(MAKE) -C clients/python deps
+	.venv/bin/kubernetes-validate --strict --quiet deploy/kubernetes/*.yaml
+
+ci: fmt-check check-layers buf-lint buf-breaking clippy python-lint deploy-check test test-cluster fuzz-ci soak-ci
 
 fmt-check:
 	$(CARGO) fmt --all --check

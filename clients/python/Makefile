@@ -8,10 +8,11 @@ VENV ?= $(REPO)/.venv
 PYTHON := $(VENV)/bin/python
 PYTEST_ARGS ?=
 
-.PHONY: test venv deps stubs check-stubs unit compliance server lint sweep sweep-test
+.PHONY: test venv deps stubs check-stubs unit compliance cluster server lint sweep sweep-test
 
+# The cluster tests need nginx and run apart (`cluster`, `make test-cluster`).
 test: deps check-stubs server
-	cd $(CLIENT) && $(PYTHON) -m pytest tests -ra $(PYTEST_ARGS)
+	cd $(CLIENT) && $(PYTHON) -m pytest tests --ignore=tests/cluster -ra $(PYTEST_ARGS)
 
 $(PYTHON):
 	python3 -m venv $(VENV)
@@ -42,6 +43,11 @@ unit: deps
 
 compliance: deps server
 	cd $(CLIENT) && $(PYTHON) -m pytest tests/compliance -ra $(PYTEST_ARGS)
+
+# Three replicas behind nginx (tests/cluster/; needs nginx). -s shows the
+# outage pauses it measures.
+cluster: deps server
+	cd $(CLIENT) && $(PYTHON) -m pytest tests/cluster -ra -s $(PYTEST_ARGS)
 
 # Lint and strictly type-check the package source; the settings, and the
 # generated stubs ruff leaves out, are in pyproject.toml.
