@@ -95,3 +95,18 @@ def test_step_errors_map_to_the_same_classes():
     assert str(exc).startswith("item 4: INVALID_ARGUMENT")
     assert isinstance(errors.from_step_error(types_pb2.StepError(code=5)), skyhold.NotFound)
     assert type(errors.from_step_error(types_pb2.StepError(code=999))) is skyhold.SkyholdError
+
+
+def test_a_stream_reset_on_its_way_reads_as_unavailable_and_other_errors_as_they_are():
+    reset = FakeRpcError(grpc.StatusCode.INTERNAL, "Stream removed (RST_STREAM (Received RST_STREAM with error code 2))")
+    assert isinstance(errors.from_stream_error(reset), skyhold.Unavailable)
+    assert "reset on its way" in str(errors.from_stream_error(reset))
+    internal = FakeRpcError(grpc.StatusCode.INTERNAL, "the server failed")
+    assert isinstance(errors.from_stream_error(internal), skyhold.Internal)
+    assert isinstance(errors.from_rpc_error(reset), skyhold.Internal)
+
+
+def test_an_error_names_the_replica_from_its_trailers():
+    refused = FakeRpcError(grpc.StatusCode.NOT_FOUND, "no such session", (("x-skyhold-replica", "replica-1"),))
+    assert errors.from_rpc_error(refused).replica == "replica-1"
+    assert errors.from_rpc_error(FakeRpcError(grpc.StatusCode.UNAVAILABLE, "down")).replica is None
