@@ -77,13 +77,14 @@ async fn whole_lifecycle() {
 async fn every_kind_and_preset_creates_with_a_full_effective_config() {
     let server = TestServer::start().await;
     let mut client = server.client().await;
-    for (kind, preset) in [
+    let created = [
         (ControllerKind::Composite, "default"),
         (ControllerKind::Composite, "paper"),
         (ControllerKind::Backstepping, ""),
         (ControllerKind::Cascade, "default"),
         (ControllerKind::Indi, "default"),
-    ] {
+    ];
+    for (kind, preset) in created {
         let mut req = create_request("", kind);
         req.preset = preset.into();
         let info = client
@@ -125,7 +126,7 @@ async fn every_kind_and_preset_creates_with_a_full_effective_config() {
         .await
         .unwrap()
         .into_inner();
-    assert_eq!(list.total_sessions, 4);
+    assert_eq!(list.total_sessions, created.len() as u64);
     server.stop().await;
 }
 
