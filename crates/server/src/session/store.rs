@@ -216,6 +216,19 @@ impl SessionStore {
     }
 
     /// Hands the whole session to the journal (its log restarts).
+    /// A new session's slot, its first checkpoint written (create and
+    /// restore: nothing of it is durable yet).
+    fn admitted(&self, id: Arc<str>, session: Session) -> Mutex<Slot> {
+        let mut slot = Slot {
+            id,
+            session,
+            mark: Mark::default(),
+            logged: 0,
+        };
+        self.checkpoint(&mut slot);
+        Mutex::new(slot)
+    }
+
     fn checkpoint(&self, slot: &mut Slot) {
         if let Some(journal) = &self.journal {
             slot.logged = 0;
@@ -303,14 +316,7 @@ impl SessionStore {
                 Entry::Vacant(vacant) => {
                     session.set_id(key.to_string());
                     let summary = session.summary();
-                    let mut slot = Slot {
-                        id: key.clone(),
-                        session,
-                        mark: Mark::default(),
-                        logged: 0,
-                    };
-                    self.checkpoint(&mut slot);
-                    vacant.insert(Mutex::new(slot));
+                    vacant.insert(self.admitted(key.clone(), session));
                     break Ok((key, summary));
                 }
             }
@@ -494,14 +500,7 @@ impl SessionStore {
                 Err(Error::SessionExists(key.to_string()))
             }
             Entry::Vacant(vacant) => {
-                let mut slot = Slot {
-                    id: key.clone(),
-                    session,
-                    mark: Mark::default(),
-                    logged: 0,
-                };
-                self.checkpoint(&mut slot);
-                vacant.insert(Mutex::new(slot));
+                vacant.insert(self.admitted(key.clone(), session));
                 self.index
                     .write()
                     .unwrap_or_else(PoisonError::into_inner)
