@@ -20,7 +20,7 @@ TOOLS := target/tools
 BUF_VERSION := 1.76.0
 BUF := $(TOOLS)/node_modules/.bin/buf
 
-.PHONY: all build test rust-test python-test test-cluster deploy-check ci fmt-check clippy python-lint check-layers buf-lint buf-breaking serve bench fuzz fuzz-build fuzz-ci soak soak-ci sweep static image test-container
+.PHONY: all build test rust-test python-test test-cluster deploy-check ci fmt-check clippy python-lint check-layers check-features buf-lint buf-breaking serve bench fuzz fuzz-build fuzz-ci soak soak-ci sweep static image test-container
 
 all: build
 
@@ -55,7 +55,7 @@ deploy-check:
 	$(MAKE) -C clients/python deps
 	.venv/bin/kubernetes-validate --strict --quiet deploy/kubernetes/*.yaml
 
-ci: fmt-check check-layers buf-lint buf-breaking clippy python-lint deploy-check test test-cluster fuzz-ci soak-ci
+ci: fmt-check check-layers check-features buf-lint buf-breaking clippy python-lint deploy-check test test-cluster fuzz-ci soak-ci
 
 fmt-check:
 	$(CARGO) fmt --all --check
@@ -77,6 +77,10 @@ check-layers:
 	@if $(CARGO) tree --quiet -p skyhold-server -e normal | grep -E ' (plotters|indicatif|clap)[ -]'; then \
 		echo "skyhold-server depends on a CLI or plotting crate (above)"; exit 1; fi
 	@echo "crate layers: ok"
+
+# The README's `cargo run --release` reuses the test build's crates.
+check-features:
+	@CARGO=$(CARGO) scripts/check_features.py
 
 $(BUF):
 	mkdir -p $(TOOLS)

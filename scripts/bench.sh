@@ -67,6 +67,7 @@ fi
 if want batch; then
     run batch_1000 --mode echo,batch --sessions 1000 --batch-size 1000
     run batch_1000_commands --mode echo,batch --sessions 1000 --batch-size 1000 --view commands
+    run batch_1000_commands_2t --mode echo,batch --sessions 1000 --batch-size 1000 --view commands --server-threads 2
     run batch_2x1000 --mode echo,batch --sessions 2000 --batch-size 1000 --server-threads 2
     run batch_1000_cascade --mode echo,batch --sessions 1000 --batch-size 1000 --controller cascade
 fi
@@ -84,6 +85,10 @@ if want criterion; then
         quiet controller_step cargo bench --quiet --bench controller_step >"$OUT/controller_step.log"
         grep -E 'time:|thrpt:|^[a-z_/]+' "$OUT/controller_step.log" | tee "$OUT/controller_step.txt"
     fi
+    echo
+    echo "\$ cargo bench --bench batch_split"
+    quiet batch_split cargo bench --quiet --bench batch_split >"$OUT/batch_split.log"
+    grep -E 'time:|thrpt:|^[a-z_/0-9]+' "$OUT/batch_split.log" | tee "$OUT/batch_split.txt"
 fi
 if want python; then
     PY=.venv/bin/python

@@ -14,10 +14,10 @@
 //! Two things differ from a person's shell, so that the test never collides
 //! with a server already running on this machine: `SKYHOLD_ADDR` is a free
 //! loopback port, and the documented ports 50051 and 9090 in a block are
-//! replaced by free ones. `SKYHOLD_BIN` and make's variables are unset, as
-//! in a fresh shell. Blocks that write into the tree write where they say
-//! (`out/`, `.venv/`, and the regenerated figures in `docs/img/`, which are
-//! the same bytes on an unchanged tree).
+//! replaced by free ones. `SKYHOLD_BIN`, make's variables and those cargo
+//! sets for a test are unset, as in a fresh shell. Blocks that write into
+//! the tree write where they say (`out/`, `.venv/`, and the regenerated
+//! figures in `docs/img/`, which are the same bytes on an unchanged tree).
 
 mod common;
 
@@ -33,6 +33,39 @@ use common::served::{BIN, Listening, listening_in};
 const ROOT: &str = env!("CARGO_MANIFEST_DIR");
 /// Longest a block may run (a first `pip install` downloads wheels).
 const BLOCK_TIMEOUT: Duration = Duration::from_secs(900);
+
+/// Whether a variable of this test's environment is one a person's shell
+/// has too: not skyhold's settings, not make's, and not those cargo sets for
+/// the test it runs (`cargo run` in a block would see them and could
+/// decide that crates of the test build need building again).
+fn in_fresh_shell(key: &str) -> bool {
+    let set_by_cargo_test = key == "CARGO"
+        || key == "OUT_DIR"
+        || [
+            "CARGO_MANIFEST_",
+            "CARGO_PKG_",
+            "CARGO_CRATE_",
+            "CARGO_BIN_",
+            "CARGO_PRIMARY_",
+            "CARGO_TARGET_TMPDIR",
+            "CARGO_RUSTC_",
+            "CARGO_MAKEFLAGS",
+        ]
+        .iter()
+        .any(|prefix| key.starts_with(prefix));
+    let make = ["MAKEFLAGS", "MFLAGS", "MAKELEVEL"].contains(&key);
+    let skyhold = key.starts_with("SKYHOLD_") && key != "SKYHOLD_ADDR";
+    !(set_by_cargo_test || make || skyhold)
+}
+
+/// Unsets what `in_fresh_shell` says a person's shell lacks.
+fn as_in_a_fresh_shell(command: &mut Command) {
+    for (key, _) in std::env::vars() {
+        if !in_fresh_shell(&key) {
+            command.env_remove(key);
+        }
+    }
+}
 
 #[derive(Debug, Clone, PartialEq)]
 enum Directive {
@@ -150,14 +183,7 @@ impl Shell {
             .stdin(Stdio::null())
             .stderr(log)
             .process_group(0);
-        for (key, _) in std::env::vars() {
-            let fresh_shell = key.starts_with("SKYHOLD_") && key != "SKYHOLD_ADDR";
-            if fresh_shell
-                || ["MAKEFLAGS", "MFLAGS", "MAKELEVEL", "CARGO_MAKEFLAGS"].contains(&key.as_str())
-            {
-                command.env_remove(key);
-            }
-        }
+        as_in_a_fresh_shell(&mut command);
         command.env("SKYHOLD_STATE_DIR", &self.state_dir);
         command
     }
@@ -375,7 +401,9 @@ fn output_of(mut child: Child) -> (std::process::ExitStatus, String) {
 #[test]
 fn the_bench_script_reports_a_failing_run() {
     let out = std::env::temp_dir().join(format!("skyhold-bench-script-{}", std::process::id()));
-    let child = Command::new("bash")
+    let mut command = Command::new("bash");
+    as_in_a_fresh_shell(&mut command);
+    let child = command
         .arg("scripts/bench.sh")
         .current_dir(ROOT)
         .env("BENCH_ONLY", "unary")

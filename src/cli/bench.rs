@@ -63,7 +63,8 @@ pub struct BenchArgs {
     /// sessions there, for `skyhold serve --state-dir` to restore.
     #[arg(long)]
     pub state_dir: Option<PathBuf>,
-    /// Worker threads of the in-process servers.
+    /// Worker threads of the in-process servers, and the control server's
+    /// batch threads (`--batch-threads` of `skyhold serve`).
     #[arg(long, default_value_t = 1)]
     pub server_threads: usize,
     /// Worker threads of the load generator.

@@ -1,7 +1,8 @@
 //! CPU time of this process, split by thread role.
 //!
 //! The bench names its threads: the in-process servers run on a runtime
-//! whose threads are `sk-server*`, the load generator on `sk-client*` plus
+//! whose threads are `sk-server*` (and the control server's batch threads,
+//! `skyhold-batch*`), the load generator on `sk-client*` plus
 //! the main thread, and the open-loop pacer on `sk-pacer`. Each thread's
 //! on-CPU time comes from `/proc/self/task/<tid>/schedstat` (ns), or from
 //! `utime + stime` in `.../stat` (clock ticks of 10 ms) where schedstat is
@@ -11,6 +12,8 @@
 use std::collections::HashMap;
 use std::fs;
 use std::time::{Duration, Instant};
+
+use skyhold_server::session::BATCH_THREAD;
 
 /// Linux reports `/proc` tick counts in USER_HZ, which is 100 on every
 /// architecture this runs on.
@@ -112,7 +115,7 @@ impl CpuSnapshot {
         for (tid, (name, ns)) in &later.threads {
             let before = self.threads.get(tid).map_or(0, |(_, ns)| *ns);
             let used = ns.saturating_sub(before);
-            if name.starts_with(SERVER_THREAD) {
+            if name.starts_with(SERVER_THREAD) || name.starts_with(BATCH_THREAD) {
                 server += used;
             } else if name.starts_with(CLIENT_THREAD)
                 || name.starts_with(PACER_THREAD)

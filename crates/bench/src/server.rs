@@ -21,6 +21,8 @@ use skyhold_server::service::serve;
 /// A server runtime and the servers started on it; dropping it shuts them down.
 pub struct InProcess {
     runtime: Runtime,
+    /// Worker threads of the runtime, and the control server's batch threads.
+    threads: usize,
     shutdowns: Vec<oneshot::Sender<()>>,
 }
 
@@ -37,6 +39,7 @@ impl InProcess {
             .build()?;
         Ok(Self {
             runtime,
+            threads: threads.max(1),
             shutdowns: Vec::new(),
         })
     }
@@ -65,6 +68,7 @@ impl InProcess {
             session_ttl: None,
             max_message_size: MAX_MESSAGE_BYTES,
             state_dir,
+            batch_threads: self.threads,
             ..ServerOptions::default()
         };
         let (tx, rx) = oneshot::channel::<()>();

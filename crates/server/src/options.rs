@@ -390,6 +390,10 @@ server_options! {
     /// answered is lost in a crash, even for a client that does not replay,
     /// at the cost of a disk write in every answer's latency.
     sync_commit: bool = false, env "SKYHOLD_SYNC_COMMIT", value "BOOL";
+    /// Threads a large StepBatch is split over (its answers are the same
+    /// bits whatever the count); 0 is one per core, 1 steps each batch on
+    /// the thread that received it.
+    batch_threads: usize = 0, env "SKYHOLD_BATCH_THREADS", value "N";
     /// This server's name in a replica set, sent in every response's
     /// `x-skyhold-replica` header (visible ASCII, no spaces); unset, the
     /// host name.
@@ -397,6 +401,14 @@ server_options! {
 }
 
 impl ServerOptions {
+    /// `batch_threads` with 0 resolved to the cores this process may use.
+    pub fn batch_thread_count(&self) -> usize {
+        match self.batch_threads {
+            0 => std::thread::available_parallelism().map_or(1, usize::from),
+            n => n,
+        }
+    }
+
     /// What no single value can say: limits that must be at least 1.
     pub fn validate(&self) -> Result<(), String> {
         for (key, value, least) in [

@@ -2,7 +2,7 @@
 command's `-d` JSON is read into the method's request type with protobuf's
 JSON mapping (which grpcurl uses too) and the call is made on the method's
 path. grpcurl itself is not packaged where CI runs; the `list` it shows is
-checked against reflection by tests/service_discovery.rs."""
+checked against reflection by tests/service/discovery.rs."""
 
 from __future__ import annotations
 

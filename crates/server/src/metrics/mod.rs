@@ -1,6 +1,6 @@
 //! The server's Prometheus metrics, defined once: every name, its help, its
 //! labels and its buckets are in `Metrics::new`; docs/operations.md lists
-//! them (tests/service_metrics.rs checks the list against a scrape).
+//! them (tests/service/metrics.rs checks the list against a scrape).
 //!
 //! Names follow Prometheus' conventions: the `skyhold_` prefix, `_total` on
 //! counters, base units in the name (`_seconds`). Labels have few values

@@ -226,6 +226,7 @@ fn open_store(
         max_sessions: options.max_sessions,
         idle_ttl: options.session_ttl,
         checkpoint_every: options.checkpoint_every,
+        batch_threads: options.batch_thread_count(),
     };
     let Some(dir) = &options.state_dir else {
         tracing::info!("sessions in memory only (--state-dir ''): none outlives the process");

@@ -6,11 +6,18 @@
 //! whose answer could exceed the message size limit (RESOURCE_EXHAUSTED:
 //! a step taken whose answer cannot be delivered would be lost); a session named twice is stepped
 //! once, by its first occurrence, and each later one is answered with an
-//! INVALID_ARGUMENT that names the first. Steps are taken in request order
-//! and every step is answered, with errors named under `steps[i]`.
+//! INVALID_ARGUMENT that names the first. Every step is answered, in
+//! request order, with errors named under `steps[i]`.
+//!
+//! A batch's steps are independent (no session appears twice), so a large
+//! one is split over the store's batch threads (`--batch-threads`): each
+//! session's step is the same computation on whichever thread takes it, so
+//! the answers are the same bits whatever the thread count.
 
 use std::collections::HashMap;
 use std::collections::hash_map::Entry;
+
+use rayon::prelude::*;
 
 use skyhold_control::{FieldViolation, StepInput};
 
@@ -22,6 +29,27 @@ use crate::error::{Error, Result};
 /// Most steps in one batch: enough for a large swarm, small enough that one
 /// request cannot hold the session locks for long.
 pub const MAX_BATCH_STEPS: usize = 10_000;
+
+/// Fewest steps one batch thread takes: below about this many composite
+/// steps, handing work to another thread costs more than it saves.
+pub const MIN_STEPS_PER_THREAD: usize = 32;
+
+/// Name prefix of the batch threads (a Linux thread name holds 15 bytes).
+pub const BATCH_THREAD: &str = "skyhold-batch";
+
+pub(super) fn batch_pool(threads: usize) -> Option<rayon::ThreadPool> {
+    if threads <= 1 {
+        return None;
+    }
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .thread_name(|i| format!("{BATCH_THREAD}-{i}"))
+        .build()
+        .inspect_err(|err| {
+            tracing::warn!(%err, threads, "no batch threads: every batch is stepped on one thread");
+        })
+        .ok()
+}
 
 /// How large the answer to a batch can get, as the transport computed it
 /// from the request, and the most it may be.
@@ -78,36 +106,54 @@ impl SessionStore {
             )));
         }
         let mut first: HashMap<&str, usize> = HashMap::with_capacity(steps.len());
-        Ok(steps
-            .into_iter()
+        let earlier: Vec<Option<usize>> = steps
+            .iter()
             .enumerate()
             .map(|(i, step)| {
-                let earlier = if step.session_id.is_empty() {
-                    None
-                } else {
-                    match first.entry(step.session_id) {
-                        Entry::Occupied(e) => Some(*e.get()),
-                        Entry::Vacant(e) => {
-                            e.insert(i);
-                            None
-                        }
-                    }
-                };
-                match earlier {
-                    Some(j) => Err(self.rejected(Error::invalid(
-                        "session_id",
-                        format!("the session is already stepped by steps[{j}] of this batch"),
-                    ))),
-                    None => self.step(
-                        caller,
-                        step.session_id,
-                        step.sequence,
-                        step.previous_sequence,
-                        step.input,
-                    ),
+                if step.session_id.is_empty() {
+                    return None;
                 }
-                .map_err(|e| e.prefixed(&format!("steps[{i}]")))
+                match first.entry(step.session_id) {
+                    Entry::Occupied(e) => Some(*e.get()),
+                    Entry::Vacant(e) => {
+                        e.insert(i);
+                        None
+                    }
+                }
             })
-            .collect())
+            .collect();
+        let one = |(i, (step, earlier)): (usize, (BatchStep<'_>, Option<usize>))| {
+            match earlier {
+                Some(j) => Err(self.rejected(Error::invalid(
+                    "session_id",
+                    format!("the session is already stepped by steps[{j}] of this batch"),
+                ))),
+                None => self.step(
+                    caller,
+                    step.session_id,
+                    step.sequence,
+                    step.previous_sequence,
+                    step.input,
+                ),
+            }
+            .map_err(|e| e.prefixed(&format!("steps[{i}]")))
+        };
+        Ok(match self.batch_pool() {
+            Some(pool) if steps.len() >= 2 * MIN_STEPS_PER_THREAD => pool.install(|| {
+                steps
+                    .into_par_iter()
+                    .zip(earlier)
+                    .enumerate()
+                    .with_min_len(MIN_STEPS_PER_THREAD)
+                    .map(one)
+                    .collect()
+            }),
+            _ => steps
+                .into_iter()
+                .zip(earlier)
+                .enumerate()
+                .map(one)
+                .collect(),
+        })
     }
 }

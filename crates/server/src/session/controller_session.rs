@@ -8,6 +8,7 @@ use serde::{Deserialize, Serialize};
 
 use skyhold_control::{Controller, ControllerConfig, ControllerKind, StepInput, StepOutput};
 
+use super::fault_injection;
 use super::state::SessionState;
 use crate::error::{Error, Precondition, Result};
 
@@ -74,14 +75,6 @@ pub struct SessionSnapshot {
 impl SessionSnapshot {
     pub const VERSION: u32 = 1;
 }
-
-/// With the `fault-injection` feature (test builds only), a valid step
-/// numbered `FAULT_INJECTION_SEQUENCE` of a session whose id starts with
-/// `FAULT_INJECTION_PANIC` panics inside the store's lock.
-#[cfg(feature = "fault-injection")]
-pub const FAULT_INJECTION_PANIC: &str = "fault-injection-panic";
-#[cfg(feature = "fault-injection")]
-pub const FAULT_INJECTION_SEQUENCE: u64 = 13;
 
 impl Session {
     /// A session around a controller in its initial state, belonging to
@@ -233,10 +226,7 @@ impl Session {
             });
         }
         let input = input?;
-        #[cfg(feature = "fault-injection")]
-        if self.id.starts_with(FAULT_INJECTION_PANIC) && sequence == FAULT_INJECTION_SEQUENCE {
-            panic!("fault injection: step {sequence} of session {}", self.id);
-        }
+        fault_injection::inject(&self.id, sequence);
         let output = self.controller.step(&input)?;
         let compute_time_ns = u64::try_from(started.elapsed().as_nanos()).unwrap_or(u64::MAX);
         self.step_count += 1;

@@ -8,6 +8,7 @@ pub mod checkpoint;
 mod configure;
 mod controller_session;
 pub mod durability;
+mod fault_injection;
 mod id;
 mod observer;
 mod page_token;
@@ -15,11 +16,12 @@ mod state;
 pub mod step_log;
 mod store;
 
-pub use batch::{AnswerSize, BatchStep, MAX_BATCH_STEPS};
+pub use batch::{AnswerSize, BATCH_THREAD, BatchStep, MAX_BATCH_STEPS, MIN_STEPS_PER_THREAD};
 pub use caller::{Access, Caller};
-#[cfg(feature = "fault-injection")]
-pub use controller_session::{FAULT_INJECTION_PANIC, FAULT_INJECTION_SEQUENCE};
 pub use controller_session::{Session, SessionSnapshot, SessionSummary, StepRecord};
+pub use fault_injection::{
+    FAULT_INJECTION_PANIC, FAULT_INJECTION_SEQUENCE, enable_fault_injection,
+};
 pub use id::{MAX_ID_LEN, generate_id, id_violation, require_id};
 pub use observer::{Removal, StoreObserver, Unobserved};
 pub use state::SessionState;

@@ -22,6 +22,7 @@ use skyhold_control::{
     AirframeModel, Controller, ControllerConfig, ControllerKind, FieldViolation, StepInput,
 };
 
+use super::batch::batch_pool;
 use super::caller::{Access, Caller};
 use super::controller_session::{Session, SessionSnapshot, SessionSummary, StepRecord};
 use super::durability::{Change, Journal, Mark, Recovered};
@@ -55,6 +56,9 @@ pub struct StoreConfig {
     /// With a state store: a session is checkpointed whole after this many
     /// logged steps (at least 1).
     pub checkpoint_every: u64,
+    /// Threads a large batch is split over; 1 steps every batch on the
+    /// thread that received it.
+    pub batch_threads: usize,
 }
 
 /// A session in the map, with what keeping it needs.
@@ -99,6 +103,8 @@ pub struct SessionStore {
     page_tokens: PageTokens,
     observer: Arc<dyn StoreObserver>,
     journal: Option<Journal>,
+    /// The batch threads (`batch.rs`); none for one thread.
+    batch_pool: Option<rayon::ThreadPool>,
 }
 
 fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
@@ -122,7 +128,12 @@ impl SessionStore {
             page_tokens: PageTokens::new(),
             observer,
             journal: None,
+            batch_pool: batch_pool(config.batch_threads),
         }
+    }
+
+    pub(super) fn batch_pool(&self) -> Option<&rayon::ThreadPool> {
+        self.batch_pool.as_ref()
     }
 
     /// A store whose changes go to `journal`, holding the sessions a state
@@ -680,6 +691,7 @@ mod tests {
             max_sessions,
             idle_ttl,
             checkpoint_every: 1000,
+            batch_threads: 1,
         })
     }
 

@@ -4,7 +4,7 @@
 //! health and reflection need no token, the tokens file is read again on
 //! SIGHUP, and tokens work over TLS.
 
-mod common;
+use crate::common;
 
 use std::process::{Command, Stdio};
 use std::time::Duration;

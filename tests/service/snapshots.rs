@@ -3,7 +3,7 @@
 //! of another format or that contradicts itself is INVALID_ARGUMENT naming
 //! the field, and leaves every session as it was.
 
-mod common;
+use crate::common;
 
 use common::{TestServer, comparable, create, session_info, step_request, violated_fields};
 use skyhold_proto::{self as proto, ControllerKind};

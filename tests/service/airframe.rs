@@ -4,7 +4,7 @@
 //! bandwidth is INVALID_ARGUMENT naming its field; the coordinated yaw mode
 //! answers the reference it tracked.
 
-mod common;
+use crate::common;
 
 use common::{TestServer, violated_fields};
 use skyhold_control::AirframeModel;

@@ -1,7 +1,7 @@
 //! Stepping over real gRPC: unary, stream and batch agree bit for bit,
 //! sessions are isolated, retries are idempotent.
 
-mod common;
+use crate::common;
 
 use common::{TestServer, comparable, create, session_info, step_request, stream_step};
 use skyhold_proto as proto;
@@ -318,6 +318,97 @@ async fn a_batch_steps_many_sessions_like_unary_steps_do() {
         }
     }
     server.stop().await;
+}
+
+/// One answer of a batch, comparable across servers: the step without its
+/// timing, or the error's code and fields.
+fn batch_answer(
+    result: proto::StepBatchResult,
+) -> Result<proto::StepResponse, (Code, Vec<String>)> {
+    match result.result {
+        Some(step_batch_result::Result::Step(step)) => Ok(comparable(step)),
+        Some(step_batch_result::Result::Error(e)) => Err((
+            Code::from(e.code),
+            e.field_violations.into_iter().map(|v| v.field).collect(),
+        )),
+        None => panic!("an empty batch result"),
+    }
+}
+
+#[tokio::test]
+async fn a_batch_split_over_threads_answers_what_one_thread_answers() {
+    let n = 300;
+    let (bad, duplicate) = (77, 150);
+    let mut answers = Vec::new();
+    for threads in [1, 3] {
+        let server = TestServer::with_options(skyhold_server::ServerOptions {
+            batch_threads: threads,
+            ..Default::default()
+        })
+        .await;
+        let mut client = server.client().await;
+        for i in 0..n {
+            create(&mut client, &format!("s{i}"), KINDS[i % 3]).await;
+        }
+        let mut run = Vec::new();
+        for k in 1..=5 {
+            let steps = (0..n)
+                .map(|i| {
+                    let mut step = step_request(&format!("s{i}"), k);
+                    if let Some(a) = step.attitude.as_mut() {
+                        a.roll += 0.001 * i as f64;
+                    }
+                    match i {
+                        _ if i == bad => step.dt = f64::NAN,
+                        _ if i == duplicate => step.session_id = "s3".into(),
+                        _ => {}
+                    }
+                    step
+                })
+                .collect();
+            let batch = common::step_batch(&mut client, steps).await;
+            run.push(
+                batch
+                    .results
+                    .into_iter()
+                    .map(batch_answer)
+                    .collect::<Vec<_>>(),
+            );
+        }
+        let last = &run[4];
+        for (i, answer) in last.iter().enumerate() {
+            match answer {
+                Ok(step) => assert_eq!(step.session_id, format!("s{i}"), "answer {i} out of order"),
+                Err(error) if i == bad => {
+                    assert_eq!(
+                        error,
+                        &(Code::InvalidArgument, vec![format!("steps[{bad}].dt")])
+                    )
+                }
+                Err(error) if i == duplicate => assert_eq!(
+                    error,
+                    &(
+                        Code::InvalidArgument,
+                        vec![format!("steps[{duplicate}].session_id")]
+                    )
+                ),
+                Err(error) => panic!("steps[{i}] failed: {error:?}"),
+            }
+        }
+        for (id, steps) in [("s0", 5), ("s3", 5), ("s77", 0), ("s150", 0)] {
+            assert_eq!(
+                session_info(&mut client, id).await.step_count,
+                steps,
+                "{id}"
+            );
+        }
+        answers.push(run);
+        server.stop().await;
+    }
+    assert!(
+        answers[0] == answers[1],
+        "3 batch threads answered other bits than 1"
+    );
 }
 
 #[tokio::test]

@@ -2,14 +2,17 @@
 //! session is marked FAILED (GetSession and ListSessions say so, and it
 //! refuses to step) until ResetSession revives it, and every other session,
 //! on the same stream and batch too, is served as if nothing happened.
-//! The panic comes from the `fault-injection` feature the tests build with.
+//! The panic is the server library's fault injection, which these tests
+//! turn on (it panics only for sessions named for it).
 
-mod common;
+use crate::common;
 
 use common::{TestServer, comparable, create, session_info, step_request, stream_step};
 use skyhold_proto as proto;
 use skyhold_proto::{ControllerKind, SessionState, step_batch_result, step_stream_response};
-use skyhold_server::session::{FAULT_INJECTION_PANIC, FAULT_INJECTION_SEQUENCE};
+use skyhold_server::session::{
+    FAULT_INJECTION_PANIC, FAULT_INJECTION_SEQUENCE, enable_fault_injection,
+};
 use tonic::Code;
 use tonic_types::StatusExt;
 
@@ -17,6 +20,7 @@ const BOOM: u64 = FAULT_INJECTION_SEQUENCE;
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_panicking_step_is_internal_marks_its_session_failed_and_spares_everyone_else() {
+    enable_fault_injection();
     let server = TestServer::start().await;
     let mut client = server.client().await;
     let doomed = format!("{FAULT_INJECTION_PANIC}-unary");
@@ -118,6 +122,7 @@ async fn a_panicking_step_is_internal_marks_its_session_failed_and_spares_everyo
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_panic_on_a_stream_or_in_a_batch_is_that_items_internal_error_and_the_rest_go_on() {
+    enable_fault_injection();
     let server = TestServer::start().await;
     let mut client = server.client().await;
     let doomed = format!("{FAULT_INJECTION_PANIC}-stream");

@@ -3,7 +3,7 @@
 //! limit. Each against a real server on 127.0.0.1:0, through a client that
 //! sends raw bytes.
 
-mod common;
+use crate::common;
 
 use common::{TestServer, create, logs, raw, session_info, step_request, stream_step};
 use prost::Message;

@@ -3,7 +3,7 @@
 //! RPC in a span with its method, session id and status code, and
 //! `RUST_LOG` honoured when no log level is set.
 
-mod common;
+use crate::common;
 
 use std::io::Read;
 use std::process::{Command, Stdio};

@@ -1,7 +1,7 @@
 //! The `skyhold` binary: the listening line, `skyhold health`, and graceful
 //! shutdown on SIGTERM with a stream still open.
 
-mod common;
+use crate::common;
 
 use std::process::{Command, ExitStatus, Stdio};
 use std::time::Duration;

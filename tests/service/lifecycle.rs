@@ -1,7 +1,7 @@
 //! Sessions over real gRPC: create, get, list, reset, delete, limits, TTL
-//! and health (reflection: tests/service_discovery.rs).
+//! and health (reflection: tests/service/discovery.rs).
 
-mod common;
+use crate::common;
 
 use std::time::Duration;
 

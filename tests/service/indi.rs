@@ -3,7 +3,7 @@
 //! (`config.indi.gyro`) and a step without gyro rates at the step (`gyro`),
 //! leaving the session as it was.
 
-mod common;
+use crate::common;
 
 use common::{TestServer, comparable, create, create_request, step_request, violated_fields};
 use skyhold_proto as proto;

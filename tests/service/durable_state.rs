@@ -5,7 +5,7 @@
 //! moved aside and reported FAILED; a second server on a directory in use
 //! refuses to start, naming it.
 
-mod common;
+use crate::common;
 
 use std::collections::BTreeMap;
 use std::process::{Command, Stdio};

@@ -3,7 +3,7 @@
 //! each of them answers, health and reflection answer even when the
 //! concurrency limit is full, and gzip is accepted and sent when asked.
 
-mod common;
+use crate::common;
 
 use std::time::{Duration, Instant};
 

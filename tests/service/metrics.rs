@@ -3,7 +3,7 @@
 //! against what the load did (the steps, retries, refusals, saturated
 //! surfaces and compute times the responses reported).
 
-mod common;
+use crate::common;
 
 use std::collections::HashMap;
 use std::time::Duration;

@@ -2,10 +2,10 @@
 //! the same requests the service tests send, in the framing of
 //! `fuzz/src/lib.rs` (`[kind: u8][length: u16 LE][message]...`). The test
 //! fails when the committed seeds differ from these;
-//! `SKYHOLD_WRITE_CORPUS=1 cargo test --release --test fuzz_corpus` writes
+//! `SKYHOLD_WRITE_CORPUS=1 cargo test --release --test service fuzz_corpus` writes
 //! them (after a change to the contract, say).
 
-mod common;
+use crate::common;
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -162,7 +162,7 @@ fn the_committed_seed_corpus_is_the_one_these_requests_make() {
                 std::fs::write(&path, &bytes).unwrap();
             }
             let committed = std::fs::read(&path).unwrap_or_else(|_| {
-                panic!("{} is missing: run SKYHOLD_WRITE_CORPUS=1 cargo test --release --test fuzz_corpus", path.display())
+                panic!("{} is missing: run SKYHOLD_WRITE_CORPUS=1 cargo test --release --test service fuzz_corpus", path.display())
             });
             assert_eq!(
                 committed,

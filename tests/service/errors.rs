@@ -1,7 +1,7 @@
 //! Every error row of the contract, with its status code and field, and the
 //! guarantee that a rejected request leaves the session exactly as it was.
 
-mod common;
+use crate::common;
 
 use common::{
     TestServer, comparable, create, create_request, session_info, step_request, stream_step,

@@ -3,7 +3,7 @@
 //! same step as the full view, how a retried step is answered, and how an
 //! unknown view is refused.
 
-mod common;
+use crate::common;
 
 use common::{TestServer, comparable, create, session_info, step_request, violated_fields};
 use prost::Message;

@@ -3,7 +3,7 @@
 //! speaks plaintext, is not; with `--tls-client-ca`, only clients with a
 //! current certificate from that CA connect. Real TLS over 127.0.0.1.
 
-mod common;
+use crate::common;
 
 use std::time::Duration;
 

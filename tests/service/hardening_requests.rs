@@ -2,7 +2,7 @@
 //! made-up page tokens, a step that would make the state non-finite, and a
 //! retry of the last sequence with a missing field. Against a real server.
 
-mod common;
+use crate::common;
 
 use common::{
     TestServer, comparable, create, create_request, session_info, step_request, stream_step,

@@ -2,7 +2,7 @@
 //! answer, a stream, an error, and the health service that a router's
 //! probes ask.
 
-mod common;
+use crate::common;
 
 use common::{TestServer, create, create_request, step_request};
 use skyhold_proto as proto;
