@@ -97,6 +97,9 @@ pub fn requests(data: &[u8]) {
         max_sessions: 16,
         idle_ttl: None,
         checkpoint_every: 1000,
+        // A pool per input would cost more than the input; the split's
+        // answers are the serial ones (tests/service/steps.rs).
+        batch_threads: 1,
     }));
     let service = ControlService::new(store.clone(), 64 * 1024);
     runtime().block_on(async {

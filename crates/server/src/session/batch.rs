@@ -30,8 +30,8 @@ use crate::error::{Error, Result};
 /// request cannot hold the session locks for long.
 pub const MAX_BATCH_STEPS: usize = 10_000;
 
-/// Fewest steps one batch thread takes: below about this many composite
-/// steps, handing work to another thread costs more than it saves.
+/// Fewest steps one batch thread takes (about 30 µs of composite steps),
+/// so that handing a share to another thread stays a small part of it.
 pub const MIN_STEPS_PER_THREAD: usize = 32;
 
 /// Name prefix of the batch threads (a Linux thread name holds 15 bytes).
