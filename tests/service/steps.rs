@@ -428,14 +428,8 @@ async fn a_batch_rejects_duplicates_and_bad_items_one_by_one() {
     let batch = common::step_batch(&mut client, steps).await;
     let errors: Vec<Option<(Code, Vec<String>)>> = batch
         .results
-        .iter()
-        .map(|r| match r.result.as_ref().unwrap() {
-            step_batch_result::Result::Step(_) => None,
-            step_batch_result::Result::Error(e) => Some((
-                Code::from(e.code),
-                e.field_violations.iter().map(|v| v.field.clone()).collect(),
-            )),
-        })
+        .into_iter()
+        .map(|r| batch_answer(r).err())
         .collect();
     assert_eq!(
         errors,

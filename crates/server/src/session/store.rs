@@ -226,7 +226,6 @@ impl SessionStore {
         );
     }
 
-    /// Hands the whole session to the journal (its log restarts).
     /// A new session's slot, its first checkpoint written (create and
     /// restore: nothing of it is durable yet).
     fn admitted(&self, id: Arc<str>, session: Session) -> Mutex<Slot> {
@@ -240,6 +239,7 @@ impl SessionStore {
         Mutex::new(slot)
     }
 
+    /// Hands the whole session to the journal (its log restarts).
     fn checkpoint(&self, slot: &mut Slot) {
         if let Some(journal) = &self.journal {
             slot.logged = 0;
