@@ -289,6 +289,10 @@ macro_rules! server_options {
 /// The smallest `max_message_size`: every single step answer and error fits.
 pub const MIN_MESSAGE_SIZE: usize = 4096;
 
+/// Most batch threads a server starts: more than any machine's cores, few
+/// enough that a mistyped count cannot exhaust the process's threads.
+pub const MAX_BATCH_THREADS: usize = 1024;
+
 /// The address `skyhold serve` listens on, and `skyhold health` asks, by default.
 pub const DEFAULT_ADDR: &str = "127.0.0.1:50051";
 
@@ -392,7 +396,7 @@ server_options! {
     sync_commit: bool = false, env "SKYHOLD_SYNC_COMMIT", value "BOOL";
     /// Threads a large StepBatch is split over (its answers are the same
     /// bits whatever the count); 0 is one per core, 1 steps each batch on
-    /// the thread that received it.
+    /// the thread that received it; at most 1024.
     batch_threads: usize = 0, env "SKYHOLD_BATCH_THREADS", value "N";
     /// This server's name in a replica set, sent in every response's
     /// `x-skyhold-replica` header (visible ASCII, no spaces); unset, the
@@ -431,6 +435,11 @@ impl ServerOptions {
             if value < least {
                 return Err(format!("{key} must be at least {least}"));
             }
+        }
+        if self.batch_threads > MAX_BATCH_THREADS {
+            return Err(format!(
+                "batch_threads must be at most {MAX_BATCH_THREADS} (0 is one per core)"
+            ));
         }
         for (key, value) in [
             ("request_timeout", self.request_timeout),
@@ -529,6 +538,20 @@ mod tests {
         assert!(bad.set("metrics_addr", "9090").is_err());
         bad.set("log_level", "debug").unwrap();
         assert_eq!(bad.log_level.as_deref(), Some("debug"));
+    }
+
+    #[test]
+    fn batch_threads_above_the_bound_are_refused() {
+        let mut options = ServerOptions::default();
+        options
+            .set("batch_threads", &MAX_BATCH_THREADS.to_string())
+            .unwrap();
+        assert!(options.validate().is_ok());
+        options
+            .set("batch_threads", &(MAX_BATCH_THREADS + 1).to_string())
+            .unwrap();
+        let err = options.validate().unwrap_err();
+        assert!(err.starts_with("batch_threads must be at most"), "{err}");
     }
 
     #[test]
