@@ -15,8 +15,9 @@ metadata:
     nginx.ingress.kubernetes.io/proxy-read-timeout: "3600"
     nginx.ingress.kubernetes.io/proxy-send-timeout: "3600"
     nginx.ingress.kubernetes.io/proxy-body-size: "0"
-    # A session lives on its replica: no second try on another one.
-    nginx.ingress.kubernetes.io/proxy-next-upstream: "off"
+    # A call that could not reach its pod goes to the next one, which
+    # claims the session from Redis (never a non-idempotent resend).
+    nginx.ingress.kubernetes.io/proxy-next-upstream: "error timeout"
 spec:
   ingressClassName: nginx
   tls:

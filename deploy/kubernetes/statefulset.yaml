@@ -1,6 +1,7 @@
-# Three skyhold replicas, each with its own state volume. A StatefulSet
-# rather than a Deployment: a replica's sessions are on its volume, and
-# skyhold-N must come back on the volume of skyhold-N (docs/deployment.md).
+# Three skyhold replicas sharing their sessions through the Redis of
+# redis.yaml: any replica serves any session (it claims the session's lease
+# from Redis), so a replica has no volume. A StatefulSet for its stable
+# names: skyhold-N is in every x-skyhold-replica header and in the leases.
 apiVersion: apps/v1
 kind: StatefulSet
 metadata:
@@ -10,7 +11,7 @@ metadata:
 spec:
   serviceName: skyhold-replicas
   replicas: 3
-  # Replicas hold no shared state: start and stop them all at once.
+  # Replicas need no order: start and stop them all at once.
   podManagementPolicy: Parallel
   selector:
     matchLabels:
@@ -43,6 +44,9 @@ spec:
             # time for the readiness probe to take the pod out of the Service.
             - name: SKYHOLD_DRAIN_DELAY
               value: 5s
+            # The sessions, in place of the image's state directory.
+            - name: SKYHOLD_STATE_URL
+              value: redis://skyhold-redis:6379/0
           ports:
             - name: grpc
               containerPort: 50051
@@ -62,8 +66,7 @@ spec:
             initialDelaySeconds: 10
             periodSeconds: 10
             failureThreshold: 3
-          # Restoring many sessions takes time (docs/benchmarks.md): liveness
-          # waits until the replica has answered once.
+          # Liveness waits until the replica has answered once.
           startupProbe:
             grpc:
               port: 50051
@@ -78,14 +81,3 @@ spec:
             allowPrivilegeEscalation: false
             capabilities:
               drop: ["ALL"]
-          volumeMounts:
-            - name: state
-              mountPath: /var/lib/skyhold
-  volumeClaimTemplates:
-    - metadata:
-        name: state
-      spec:
-        accessModes: ["ReadWriteOnce"]
-        resources:
-          requests:
-            storage: 1Gi

@@ -7,6 +7,7 @@ pub mod h2;
 pub mod logs;
 pub mod prometheus;
 pub mod raw;
+pub mod redis;
 pub mod served;
 
 use std::net::SocketAddr;

@@ -22,6 +22,7 @@ mod lifecycle;
 mod metrics;
 mod replica;
 mod serve_logs;
+mod shared_state;
 mod shutdown;
 mod snapshots;
 mod steps;

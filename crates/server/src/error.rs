@@ -54,6 +54,14 @@ pub enum Error {
     /// after the session is reset.
     #[error("internal error: {0}")]
     Internal(String),
+    /// The session cannot be served here now (another replica holds it,
+    /// or the shared state store does not answer); retry, after
+    /// `retry_after` when it is known.
+    #[error("unavailable: {reason}")]
+    Unavailable {
+        reason: String,
+        retry_after: Option<std::time::Duration>,
+    },
     /// A configured limit (number of sessions, batch size) is reached.
     #[error("resource exhausted: {0}")]
     ResourceExhausted(String),
@@ -92,7 +100,8 @@ impl Error {
             | Error::ResourceExhausted(_)
             | Error::PermissionDenied(_)
             | Error::Unauthenticated(_)
-            | Error::Internal(_)) => other,
+            | Error::Internal(_)
+            | Error::Unavailable { .. }) => other,
         }
     }
 }

@@ -394,6 +394,15 @@ server_options! {
     /// answered is lost in a crash, even for a client that does not replay,
     /// at the cost of a disk write in every answer's latency.
     sync_commit: bool = false, env "SKYHOLD_SYNC_COMMIT", value "BOOL";
+    /// Redis shared by a replica set, redis://HOST:PORT/DB: sessions are
+    /// kept there instead of --state-dir, and a replica serves a session
+    /// only while it holds the session's lease, claiming it from Redis when
+    /// first asked for it. Empty (the default) uses --state-dir.
+    state_url: Option<String> = None, env "SKYHOLD_STATE_URL", value "URL";
+    /// How long a replica's hold on a session lasts in Redis unless renewed
+    /// (it is renewed while the session is in use): after a replica's
+    /// crash, its sessions wait this long at most for another one.
+    lease_ttl: Duration = Duration::from_secs(2), env "SKYHOLD_LEASE_TTL", value "DURATION";
     /// Threads a large StepBatch is split over (its answers are the same
     /// bits whatever the count); 0 is one per core, 1 steps each batch on
     /// the thread that received it; at most 1024.
@@ -445,6 +454,7 @@ impl ServerOptions {
             ("request_timeout", self.request_timeout),
             ("handshake_timeout", self.handshake_timeout),
             ("commit_interval", self.commit_interval),
+            ("lease_ttl", self.lease_ttl),
         ] {
             if value.is_zero() {
                 return Err(format!("{key} must be positive"));

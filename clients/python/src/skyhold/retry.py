@@ -77,14 +77,19 @@ def call_with_retry(
     *,
     sleep: Callable[[float], None] = time.sleep,
     on_retry: Callable[[SkyholdError], None] | None = None,
+    failed: SkyholdError | None = None,
 ) -> T:
     """Runs `attempt` until it succeeds, fails for good, or attempts run out.
 
-    `attempt` raises `SkyholdError`; the last error is re-raised.
+    `attempt` raises `SkyholdError`; the last error is re-raised. `failed`
+    is the error of a first attempt the caller already made.
     """
     waits = policy.backoffs()
     while True:
         try:
+            if failed is not None:
+                error, failed = failed, None
+                raise error
             return attempt()
         except SkyholdError as error:
             if not policy.retryable(error):
@@ -102,11 +107,15 @@ async def call_with_retry_async(
     attempt: Callable[[], Awaitable[T]],
     *,
     on_retry: Callable[[SkyholdError], None] | None = None,
+    failed: SkyholdError | None = None,
 ) -> T:
     """The asyncio form of `call_with_retry`."""
     waits = policy.backoffs()
     while True:
         try:
+            if failed is not None:
+                error, failed = failed, None
+                raise error
             return await attempt()
         except SkyholdError as error:
             if not policy.retryable(error):

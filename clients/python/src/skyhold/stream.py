@@ -134,17 +134,12 @@ class _Lockstep(Generic[_Request, _Response]):
     def _retry(self, message: _Request, failure: SkyholdError) -> _Response:
         """Goes on after a failed first attempt, as `call_with_retry` would
         have: the same policy, and every further attempt is a reconnect."""
-        pending: list[SkyholdError | None] = [failure]
 
         def attempt() -> _Response:
-            error = pending[0]
-            if error is not None:
-                pending[0] = None
-                raise error
             self.reconnects += 1
             return self._attempt(message)
 
-        return call_with_retry(self._client.retry, attempt)
+        return call_with_retry(self._client.retry, attempt, failed=failure)
 
     def _attempt(self, message: _Request) -> _Response:
         if self._call is None:
@@ -216,8 +211,19 @@ def _step(
         session._settle(result.raw)
         return result
 
+    def answer() -> StepResult:
+        return stream_result(session_id, sequence, lockstep.exchange(message))
+
     try:
-        result = stream_result(session_id, sequence, lockstep.exchange(message))
+        try:
+            result = answer()
+        except SkyholdError as error:
+            # A step the stream answered UNAVAILABLE (another replica still
+            # holds the session) is sent again on the same stream, under the
+            # client's retry policy, as a unary step would be.
+            if not lockstep._client.retry.retryable(error):
+                raise
+            result = call_with_retry(lockstep._client.retry, answer, failed=error)
     except SkyholdError as error:
         if not is_behind(error):
             raise

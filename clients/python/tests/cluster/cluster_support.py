@@ -1,7 +1,7 @@
 """A replica set on loopback for the cluster tests: replicas of the
-project's server, each on its own state directory, behind nginx running
-deploy/nginx/skyhold.conf itself with loopback ports in place of the
-replicas' names.
+project's server sharing their sessions through a real redis-server, behind
+nginx running deploy/nginx/skyhold.conf itself with loopback ports in place
+of the replicas' names.
 
 nginx runs as the current user from a prefix directory of its own (`-p`),
 in the foreground (`daemon off`), with its pid file, error log and
@@ -18,6 +18,7 @@ import shutil
 import socket
 import subprocess
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 from skyhold import LocalServer
@@ -44,6 +45,23 @@ def upstream_config(replica_ports: list[int], listen_port: int) -> str:
     if listens != 1:
         raise ValueError(f"{NGINX_CONF} has {listens} listen lines, the test expects one")
     return text
+
+
+def wait_listening(
+    what: str, process: subprocess.Popen[bytes], port: int, timeout: float, log: Callable[[], str]
+) -> None:
+    """Waits until `process` accepts connections on 127.0.0.1:`port`; fails
+    with `log()` if it exits or does not within `timeout` seconds."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if process.poll() is not None:
+            raise RuntimeError(f"{what} exited with {process.returncode}:\n{log()}")
+        try:
+            socket.create_connection(("127.0.0.1", port), timeout=0.2).close()
+            return
+        except OSError:
+            time.sleep(0.05)
+    raise RuntimeError(f"{what} not listening on 127.0.0.1:{port} within {timeout} s:\n{log()}")
 
 
 class Nginx:
@@ -97,16 +115,8 @@ http {{
     def start(self, timeout: float = 10.0) -> Nginx:
         self.check()
         self.process = subprocess.Popen(self._command(), stdin=subprocess.DEVNULL)
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if self.process.poll() is not None:
-                raise RuntimeError(f"nginx exited with {self.process.returncode}:\n{self.log_tail()}")
-            try:
-                socket.create_connection(("127.0.0.1", self.port), timeout=0.2).close()
-                return self
-            except OSError:
-                time.sleep(0.05)
-        raise RuntimeError(f"nginx not listening on {self.address} within {timeout} s:\n{self.log_tail()}")
+        wait_listening("nginx", self.process, self.port, timeout, self.log_tail)
+        return self
 
     def log_tail(self, lines: int = 20) -> str:
         try:
@@ -125,16 +135,43 @@ http {{
         self.process = None
 
 
-def replica(root: Path, name: str, port: int) -> LocalServer:
-    """A replica on its own state directory. Commits lag by seconds and
+class Redis:
+    """redis-server on 127.0.0.1:`port`, persisting nothing, from a
+    directory of its own (Debian's redis-server; .ci/run installs it)."""
+
+    def __init__(self, root: Path, port: int) -> None:
+        binary = shutil.which("redis-server")
+        if binary is None:
+            raise RuntimeError("redis-server is not installed (Debian: apt-get install redis-server)")
+        root.mkdir(parents=True, exist_ok=True)
+        self.command = [binary, "--bind", "127.0.0.1", "--port", str(port), "--save", "", "--appendonly", "no", "--dir", str(root)]
+        self.port = port
+        self.url = f"redis://127.0.0.1:{port}/0"
+        self.process: subprocess.Popen[bytes] | None = None
+
+    def start(self, timeout: float = 10.0) -> Redis:
+        self.process = subprocess.Popen(self.command, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL)
+        wait_listening("redis-server", self.process, self.port, timeout, lambda: "")
+        return self
+
+    def stop(self) -> None:
+        if self.process is not None and self.process.poll() is None:
+            self.process.kill()
+            self.process.wait()
+        self.process = None
+
+
+def replica(redis: Redis, name: str, port: int) -> LocalServer:
+    """A replica of the set sharing `redis`. Commits lag by seconds and
     checkpoints come every 25 steps, so that a SIGKILL loses steps it had
     answered, which only the clients' replay restores; a drain takes half
     a second of NOT_SERVING and a second of grace."""
     args = [
+        "--state-url", redis.url,
         "--replica-name", name,
         "--commit-interval", "2s",
         "--checkpoint-every", "25",
         "--drain-delay", "500ms",
         "--grace-period", "1s",
     ]  # fmt: skip
-    return LocalServer(args=args, state_dir=root / name, port=port)
+    return LocalServer(args=args, port=port)

@@ -1,13 +1,15 @@
-"""Three replicas behind nginx (deploy/nginx/skyhold.conf), from the Python
-client: 300 sessions created and streamed through nginx, each routed by its
-id to one replica for its whole life and the sessions spread over all
-three; a replica killed with SIGKILL mid-stream and one drained with
-SIGTERM, each started again on its state directory, their sessions going on
-bit for bit beside twins on a server that never stopped.
+"""Three replicas sharing their sessions through Redis, behind nginx
+(deploy/nginx/skyhold.conf), from the Python client: 300 sessions created
+and streamed through nginx, each routed by its id to one replica and the
+sessions spread over all three; a replica killed with SIGKILL mid-stream,
+whose sessions its clients continue on the others once the leases run out
+(their replay filling in what was not committed), then another drained
+with SIGTERM, whose sessions continue elsewhere at once with nothing lost;
+every answer bit for bit the same as a twin's on a server that never
+stopped.
 
-Without the shared state store a session lives on its replica: the failover
-measured here is that replica coming back. The pauses are printed, not
-asserted. `make test-cluster` runs this; it needs nginx (.ci/run installs it).
+The failover pauses are printed, not asserted. `make test-cluster` runs
+this; it needs nginx and redis-server (.ci/run installs them).
 """
 
 from __future__ import annotations
@@ -16,13 +18,13 @@ import statistics
 import threading
 import time
 from collections import Counter
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Collection, Iterator
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import grpc
 import pytest
-from cluster_support import Nginx, replica
+from cluster_support import Nginx, Redis, replica
 from flight_inputs import flight, free_port
 from grpc_health.v1 import health_pb2, health_pb2_grpc
 
@@ -31,13 +33,14 @@ from skyhold import NO_RETRY, Client, LocalServer, RetryPolicy, Session, Session
 SESSIONS = 300
 NAMES = ["replica-0", "replica-1", "replica-2"]
 KINDS = ["composite", "backstepping", "cascade"]
-# Clients ride out a replica's restart (about a second) by retrying.
+# Clients ride out a failover (a lease of 2 s at most) by retrying.
 PATIENT = RetryPolicy(max_attempts=80, initial_backoff=0.05, max_backoff=0.25)
 
 
 @dataclass
 class Fleet:
     replicas: dict[str, LocalServer]
+    redis: Redis
     nginx: Nginx
     client: Client
     twin_client: Client
@@ -46,17 +49,23 @@ class Fleet:
     streams: list[SessionStream] = field(default_factory=list)
     home: dict[str, str] = field(default_factory=dict)
     k: int = 0
-    killed: str | None = None
+    down: list[str] = field(default_factory=list)
 
     def on(self, name: str) -> list[int]:
         """The indices of the sessions that live on replica `name`."""
         return [i for i, s in enumerate(self.sessions) if self.home[s.session_id] == name]
 
-    def round(self, event_at: int | None = None, event: Callable[[], None] | None = None) -> dict[int, float]:
+    def round(
+        self,
+        event_at: int | None = None,
+        event: Callable[[], None] | None = None,
+        moving: Collection[int] = (),
+    ) -> dict[int, float]:
         """Steps every session once over its stream, `event` first run just
         before session `event_at`; checks each answer against its twin's and
-        the replica against the session's home. Returns how long each
-        session's step took."""
+        the replica against the session's home, except for the sessions
+        `moving`, which get a new home (a replica that is up). Returns how
+        long each session's step took."""
         self.k += 1
         # Each session its own inputs: 0.37 s of flight apart.
         inputs = [flight(self.k + 37 * i) for i in range(SESSIONS)]
@@ -71,6 +80,9 @@ class Fleet:
             got = stream.step(**inputs[i])  # type: ignore[arg-type]
             took[i] = time.monotonic() - started
             assert got == wanted[i], f"{session.session_id} step {self.k}"
+            if i in moving:
+                assert stream.replica in NAMES and stream.replica not in self.down, stream.replica
+                self.home[session.session_id] = stream.replica
             assert stream.replica == self.home[session.session_id], f"{session.session_id} moved"
         return took
 
@@ -79,17 +91,19 @@ class Fleet:
 def fleet(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Fleet]:
     root = tmp_path_factory.mktemp("cluster")
     ports = [free_port() for _ in NAMES]
-    replicas = {name: replica(root, name, port) for name, port in zip(NAMES, ports, strict=True)}
+    redis = Redis(root / "redis", free_port())
+    replicas = {name: replica(redis, name, port) for name, port in zip(NAMES, ports, strict=True)}
     nginx = Nginx(root / "nginx", ports, free_port())
     twin_server = LocalServer()
     try:
+        redis.start()
         for server in replicas.values():
             server.start()
         nginx.start()
         twin_server.start()
         assert twin_server.address is not None
         with Client(nginx.address, retry=PATIENT) as client, Client(twin_server.address) as twin_client:
-            fleet = Fleet(replicas, nginx, client, twin_client)
+            fleet = Fleet(replicas, redis, nginx, client, twin_client)
             # The client picks the ids, so that a create is routed like every
             # later call. Creates wait for their commit (up to the 2 s commit
             # interval): made at once, they share it.
@@ -112,14 +126,16 @@ def fleet(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Fleet]:
         nginx.stop()
         for server in [*replicas.values(), twin_server]:
             server.stop()
+        redis.stop()
 
 
-def report(what: str, outage: float, rounds: list[dict[int, float]], hit: list[int]) -> None:
-    """Prints each hit session's pause: its longest step from the event on."""
+def report(what: str, rounds: list[dict[int, float]], hit: list[int], homes: Counter[str]) -> None:
+    """Prints each hit session's pause (its longest step from the event on)
+    and where the sessions went."""
     stalls = [max(took[i] for took in rounds) for i in hit]
     print(
-        f"\n{what}: replica back after {outage:.3f} s; the pause of its {len(stalls)} sessions: "
-        f"p50 {statistics.median(stalls):.3f} s, max {max(stalls):.3f} s"
+        f"\n{what}: the pause of its {len(stalls)} sessions: "
+        f"p50 {statistics.median(stalls):.3f} s, max {max(stalls):.3f} s; now on {dict(sorted(homes.items()))}"
     )
 
 
@@ -132,7 +148,7 @@ def test_each_session_stays_on_one_replica_and_the_sessions_spread_over_all_thre
     assert all(stream.reconnects == 0 for stream in fleet.streams)
 
 
-def test_a_replica_killed_mid_stream_comes_back_and_its_sessions_replay_and_continue_bit_for_bit(
+def test_a_replica_killed_mid_stream_has_its_sessions_continued_on_the_others_bit_for_bit(
     fleet: Fleet,
 ) -> None:
     for _ in range(5):
@@ -140,33 +156,24 @@ def test_a_replica_killed_mid_stream_comes_back_and_its_sessions_replay_and_cont
     at = SESSIONS // 2
     victim_name = fleet.home[fleet.sessions[at].session_id]
     victim, hit = fleet.replicas[victim_name], fleet.on(victim_name)
-    fleet.killed = victim_name
     # Commits lag by 2 s: the kill loses answers that only the replay brings back.
     assert any(fleet.sessions[i].unsettled > 0 for i in hit)
-    timing: dict[str, float] = {}
-
-    def restart() -> None:
-        time.sleep(1.0)
-        victim.start()
-        timing["back"] = time.monotonic()
-
-    restarter = threading.Thread(target=restart)
 
     def kill() -> None:
         victim.kill()
-        timing["killed"] = time.monotonic()
-        restarter.start()
-        # During the outage its sessions get a clear UNAVAILABLE from nginx.
+        fleet.down.append(victim_name)
+        # nginx sends its keys to another replica, which answers UNAVAILABLE
+        # naming the dead holder until the session's lease runs out.
         with Client(fleet.nginx.address, retry=NO_RETRY) as impatient:
-            with pytest.raises(Unavailable, match="unreachable") as refused:
+            with pytest.raises(Unavailable, match=f'held by replica "{victim_name}"') as refused:
                 impatient.session_info(fleet.sessions[at].session_id)
-        assert refused.value.replica is None  # no replica answered it
-        print(f"\nduring the outage: {refused.value}")
+        assert refused.value.replica in NAMES and refused.value.replica != victim_name
+        print(f"\nduring the failover: {refused.value}")
 
-    rounds = [fleet.round(event_at=at, event=kill)]
-    rounds.append(fleet.round())
-    restarter.join()
-    report("SIGKILL", timing["back"] - timing["killed"], rounds, hit)
+    # The hit sessions stepped before the kill move in the next round.
+    rounds = [fleet.round(event_at=at, event=kill, moving=hit)]
+    rounds.append(fleet.round(moving=hit))
+    report("SIGKILL", rounds, hit, Counter(fleet.home[fleet.sessions[i].session_id] for i in hit))
     assert all(fleet.streams[i].reconnects > 0 for i in hit)
     for _ in range(9):
         fleet.round()
@@ -175,9 +182,12 @@ def test_a_replica_killed_mid_stream_comes_back_and_its_sessions_replay_and_cont
     assert [info.last_sequence for info in infos] == [fleet.k] * SESSIONS
 
 
-def test_a_drained_replica_says_not_serving_exits_0_and_its_sessions_continue_bit_for_bit(fleet: Fleet) -> None:
+def test_a_drained_replica_says_not_serving_exits_0_and_its_sessions_continue_elsewhere_with_nothing_lost(
+    fleet: Fleet,
+) -> None:
     fleet.round()
-    at = next(i for i in range(SESSIONS // 3, SESSIONS) if fleet.home[fleet.sessions[i].session_id] != fleet.killed)
+    survivors = [name for name in NAMES if name not in fleet.down]
+    at = next(i for i in range(SESSIONS // 3, SESSIONS) if fleet.home[fleet.sessions[i].session_id] in survivors)
     victim_name = fleet.home[fleet.sessions[at].session_id]
     victim, drained = fleet.replicas[victim_name], fleet.on(victim_name)
     assert victim.address is not None
@@ -185,31 +195,31 @@ def test_a_drained_replica_says_not_serving_exits_0_and_its_sessions_continue_bi
     watch = health_pb2_grpc.HealthStub(direct).Watch(health_pb2.HealthCheckRequest(service=""), timeout=30)
     assert next(watch).status == health_pb2.HealthCheckResponse.SERVING
     exits: list[int | None] = []
-    timing: dict[str, float] = {}
-
-    def drain_and_restart() -> None:
-        timing["signalled"] = time.monotonic()
-        exits.append(victim.terminate(timeout=20))
-        victim.start()
-        timing["back"] = time.monotonic()
-
-    restarter = threading.Thread(target=drain_and_restart)
 
     def drain() -> None:
-        restarter.start()
+        exits.append(victim.terminate(timeout=20))
+
+    drainer = threading.Thread(target=drain)
+
+    def start_draining() -> None:
+        drainer.start()
         # What a load balancer's probe sees while the replica drains.
         assert next(watch).status == health_pb2.HealthCheckResponse.NOT_SERVING
 
-    rounds = [fleet.round(event_at=at, event=drain)]
-    # Its open streams are served through the grace period; the next round
-    # after the restart reopens them.
-    restarter.join()
-    rounds.append(fleet.round())
+    rounds = [fleet.round(event_at=at, event=start_draining, moving=drained)]
+    # Its open streams are served through the grace period; once it has
+    # exited, its sessions are in Redis at their last step, their leases
+    # given back: nothing to replay.
+    drainer.join()
     watch.cancel()
     direct.close()
     assert exits == [0]
+    fleet.down.append(victim_name)
+    infos = [fleet.client.session_info(fleet.sessions[i].session_id) for i in drained]
+    assert [info.last_sequence for info in infos] == [fleet.k] * len(drained)
+    rounds.append(fleet.round(moving=drained))
     assert all(fleet.streams[i].reconnects > 0 for i in drained)
-    report("SIGTERM", timing["back"] - timing["signalled"], rounds, drained)
+    report("SIGTERM", rounds, drained, Counter(fleet.home[fleet.sessions[i].session_id] for i in drained))
     for _ in range(4):
         fleet.round()
     infos = [fleet.client.session_info(s.session_id) for s in fleet.sessions]

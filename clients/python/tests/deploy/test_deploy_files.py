@@ -46,24 +46,23 @@ def load(path: Path) -> list[Any]:
     return [doc for doc in yaml.safe_load_all(path.read_text()) if doc]
 
 
-def test_compose_runs_three_replicas_of_the_made_image_behind_the_nginx_config() -> None:
+def test_compose_runs_three_replicas_of_the_made_image_on_its_redis_behind_the_nginx_config() -> None:
     (compose,) = load(DEPLOY / "compose.yaml")
     services = compose["services"]
-    replicas = sorted(name for name in services if name != "nginx")
+    replicas = sorted(name for name in services if name.startswith("skyhold-"))
     assert replicas == ["skyhold-0", "skyhold-1", "skyhold-2"]
-    env, port = dockerfile_env(), dockerfile_env()["SKYHOLD_ADDR"].rsplit(":", 1)[1]
-    volumes = set()
+    assert set(services) == {*replicas, "redis", "nginx"}
+    port = dockerfile_env()["SKYHOLD_ADDR"].rsplit(":", 1)[1]
     for name in replicas:
         service = services[name]
         assert service["image"] == made_image(), name
         assert service["user"] == dockerfile_user(), name
         assert service["read_only"] is True, name
         assert service["environment"]["SKYHOLD_REPLICA_NAME"] == name
-        (volume,) = service["volumes"]
-        source, target = volume.split(":")
-        assert target == env["SKYHOLD_STATE_DIR"], name
-        volumes.add(source)
-    assert volumes == set(replicas) == set(compose["volumes"]), "each replica has a volume of its own"
+        # Every replica on the compose file's Redis, none on a volume of its own.
+        assert service["environment"]["SKYHOLD_STATE_URL"] == "redis://redis:6379/0", name
+        assert "volumes" not in service, name
+    assert "--appendonly" in services["redis"]["command"]
     # nginx reaches each replica by its service name, on the image's port.
     upstreams = re.findall(r"(?m)^\s*server\s+(\S+):(\d+)", nginx_conf())
     assert upstreams == [(name, port) for name in replicas]
@@ -82,7 +81,7 @@ def test_the_routers_hash_on_the_header_the_client_sends() -> None:
     assert annotations["nginx.ingress.kubernetes.io/backend-protocol"] == "GRPC"
 
 
-def test_the_statefulset_runs_the_made_image_with_grpc_probes_and_a_volume_per_replica() -> None:
+def test_the_statefulset_runs_the_made_image_with_grpc_probes_on_the_manifests_redis() -> None:
     (sts,) = load(DEPLOY / "kubernetes" / "statefulset.yaml")
     spec = sts["spec"]
     (container,) = spec["template"]["spec"]["containers"]
@@ -93,8 +92,11 @@ def test_the_statefulset_runs_the_made_image_with_grpc_probes_and_a_volume_per_r
     port = int(dockerfile_env()["SKYHOLD_ADDR"].rsplit(":", 1)[1])
     for probe in ("readinessProbe", "livenessProbe", "startupProbe"):
         assert container[probe]["grpc"]["port"] == port, probe
-    (mount,) = container["volumeMounts"]
-    assert mount["mountPath"] == dockerfile_env()["SKYHOLD_STATE_DIR"]
-    assert [claim["metadata"]["name"] for claim in spec["volumeClaimTemplates"]] == [mount["name"]]
     services = {doc["metadata"]["name"]: doc for doc in load(DEPLOY / "kubernetes" / "services.yaml")}
     assert services[spec["serviceName"]]["spec"]["clusterIP"] == "None"
+    # The state URL names the Redis Service of redis.yaml, on its port.
+    env = {e["name"]: e.get("value") for e in container["env"]}
+    redis_docs = {doc["kind"]: doc for doc in load(DEPLOY / "kubernetes" / "redis.yaml")}
+    redis_service = redis_docs["Service"]
+    (redis_port,) = redis_service["spec"]["ports"]
+    assert env["SKYHOLD_STATE_URL"] == f"redis://{redis_service['metadata']['name']}:{redis_port['port']}/0"

@@ -76,7 +76,7 @@ impl Limit {
 }
 
 /// The reasons a step can be refused for (`rejection_reason`'s answers to a step).
-const REJECTION_REASONS: [&str; 8] = [
+const REJECTION_REASONS: [&str; 9] = [
     "invalid_argument",
     "session_not_found",
     "sequence",
@@ -85,12 +85,14 @@ const REJECTION_REASONS: [&str; 8] = [
     "session_failed",
     "behind",
     "internal",
+    "unavailable",
 ];
 
 fn cause_label(why: Removal) -> &'static str {
     match why {
         Removal::Deleted => "deleted",
         Removal::Evicted => "evicted",
+        Removal::Released => "released",
     }
 }
 
@@ -120,6 +122,7 @@ fn rejection_reason(error: &Error) -> &'static str {
         Error::PermissionDenied(_) => "permission_denied",
         Error::Unauthenticated(_) => "unauthenticated",
         Error::Internal(_) => "internal",
+        Error::Unavailable { .. } => "unavailable",
     }
 }
 
@@ -311,7 +314,7 @@ impl Metrics {
             steps_rejected.get_or_create_owned(&[("reason", reason)]);
         }
         for kind in ControllerKind::ALL {
-            for cause in [Removal::Deleted, Removal::Evicted] {
+            for cause in [Removal::Deleted, Removal::Evicted, Removal::Released] {
                 sessions_removed
                     .get_or_create_owned(&[("kind", kind.name()), ("cause", cause_label(cause))]);
             }

@@ -23,7 +23,7 @@ use super::telemetry::TelemetryLayer;
 use super::transport::{self, AdmissionLayer, AdmissionLimits, ListenerConfig, TlsFiles};
 use crate::metrics::endpoint::Endpoint;
 use crate::options::ServerOptions;
-use crate::session::durability::{self, Backend, Journal, JournalConfig, Redb};
+use crate::session::durability::{self, Backend, Journal, JournalConfig, Redb, RedisStore};
 use crate::session::{SessionStore, StoreConfig, StoreObserver};
 
 pub type ServeError = Box<dyn std::error::Error + Send + Sync>;
@@ -216,8 +216,9 @@ pub async fn serve(
     result
 }
 
-/// The session store the options ask for: in memory only (`--state-dir
-/// ''`), or over the state directory, with every session stored there back.
+/// The session store the options ask for: shared with other replicas in
+/// Redis (`--state-url`), in memory only (`--state-dir ''`), or over the
+/// state directory, with every session stored there back.
 fn open_store(
     options: &ServerOptions,
     observer: Arc<dyn StoreObserver>,
@@ -228,6 +229,20 @@ fn open_store(
         checkpoint_every: options.checkpoint_every,
         batch_threads: options.batch_thread_count(),
     };
+    let journal_config = JournalConfig {
+        commit_interval: options.commit_interval,
+        sync_commit: options.sync_commit,
+    };
+    if let Some(url) = &options.state_url {
+        let shared = RedisStore::open(url, &options.replica()?, options.lease_ttl)?;
+        let journal = Journal::start(shared.clone(), journal_config, observer.clone())?;
+        let store = SessionStore::shared(config, observer, journal, shared);
+        tracing::info!(
+            state = store.describe_state().unwrap_or_default(),
+            "sessions in the shared state store: each is claimed when first asked for"
+        );
+        return Ok(store);
+    }
     let Some(dir) = &options.state_dir else {
         tracing::info!("sessions in memory only (--state-dir ''): none outlives the process");
         return Ok(SessionStore::observed(config, observer));
@@ -236,14 +251,7 @@ fn open_store(
     let backend: Arc<dyn Backend> = Arc::new(Redb::open(dir)?);
     let recovered = durability::recover(&*backend, backend.load()?)?;
     let sessions = recovered.len();
-    let journal = Journal::start(
-        backend,
-        JournalConfig {
-            commit_interval: options.commit_interval,
-            sync_commit: options.sync_commit,
-        },
-        observer.clone(),
-    )?;
+    let journal = Journal::start(backend, journal_config, observer.clone())?;
     let store = SessionStore::durable(config, observer, journal, recovered);
     tracing::info!(
         state = store.describe_state().unwrap_or_default(),

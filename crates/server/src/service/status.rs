@@ -41,6 +41,7 @@ pub fn code_of(err: &Error) -> Code {
         Error::PermissionDenied(_) => Code::PermissionDenied,
         Error::Unauthenticated(_) => Code::Unauthenticated,
         Error::Internal(_) => Code::Internal,
+        Error::Unavailable { .. } => Code::Unavailable,
     }
 }
 
@@ -114,6 +115,10 @@ fn details_of(err: Error) -> ErrorDetails {
         | Error::PermissionDenied(_)
         | Error::Unauthenticated(_)
         | Error::Internal(_) => ErrorDetails::new(),
+        Error::Unavailable { retry_after, .. } => retry_after
+            .map_or_else(ErrorDetails::new, |delay| {
+                ErrorDetails::with_retry_info(Some(delay))
+            }),
         Error::FailedPrecondition {
             precondition,
             subject,
@@ -191,7 +196,8 @@ impl From<Error> for proto::StepError {
             | Error::ResourceExhausted(_)
             | Error::PermissionDenied(_)
             | Error::Unauthenticated(_)
-            | Error::Internal(_) => Vec::new(),
+            | Error::Internal(_)
+            | Error::Unavailable { .. } => Vec::new(),
         };
         let (message, violations) = fit(message, violations);
         proto::StepError {

@@ -20,6 +20,9 @@ pub enum Removal {
     Deleted,
     /// Idle past the TTL.
     Evicted,
+    /// Its lease in a shared store ran out or was taken: the session is
+    /// kept there, for another replica (or this one again) to serve.
+    Released,
 }
 
 /// Every method does nothing unless overridden.

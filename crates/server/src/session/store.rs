@@ -25,7 +25,7 @@ use skyhold_control::{
 use super::batch::batch_pool;
 use super::caller::{Access, Caller};
 use super::controller_session::{Session, SessionSnapshot, SessionSummary, StepRecord};
-use super::durability::{Change, Journal, Mark, Recovered};
+use super::durability::{Change, Claim, Journal, Lease, Mark, Recovered, Shared, recover};
 use super::id::{generate_id, id_violation, require_id};
 use super::observer::{Removal, StoreObserver, Unobserved};
 use super::page_token::PageTokens;
@@ -105,6 +105,11 @@ pub struct SessionStore {
     journal: Option<Journal>,
     /// The batch threads (`batch.rs`); none for one thread.
     batch_pool: Option<rayon::ThreadPool>,
+    /// A store shared with other replicas: sessions are claimed from it.
+    shared: Option<Arc<dyn Shared>>,
+    /// Held while a session is claimed, so that one claim of an id runs at
+    /// a time (claims are rare: a session's first call on this replica).
+    claiming: Mutex<()>,
 }
 
 fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
@@ -129,6 +134,8 @@ impl SessionStore {
             observer,
             journal: None,
             batch_pool: batch_pool(config.batch_threads),
+            shared: None,
+            claiming: Mutex::new(()),
         }
     }
 
@@ -154,33 +161,151 @@ impl SessionStore {
                 "more sessions restored than --max-sessions: none can be created until some are deleted"
             );
         }
-        for Recovered {
+        for recovered in recovered {
+            store.insert_recovered(recovered, None);
+        }
+        store
+    }
+
+    /// A store whose sessions live in a store shared with other replicas
+    /// (`--state-url`): none at start; each is claimed from it when it is
+    /// first asked for, and served while this replica holds its lease.
+    pub fn shared(
+        config: StoreConfig,
+        observer: Arc<dyn StoreObserver>,
+        journal: Journal,
+        shared: Arc<dyn Shared>,
+    ) -> Self {
+        let mut store = Self::observed(config, observer);
+        store.journal = Some(journal);
+        store.shared = Some(shared);
+        store
+    }
+
+    /// Puts a session read back from the state store in the map, written
+    /// anew if it changed in coming back.
+    fn insert_recovered(&self, recovered: Recovered, lease: Option<Lease>) {
+        let Recovered {
             session,
             durable,
             rewrite,
-        } in recovered
-        {
-            let id: Arc<str> = session.id().into();
-            let kind = session.kind();
-            let mut slot = Slot {
-                id: id.clone(),
-                session,
-                mark: Mark::at(durable),
-                logged: 0,
-            };
-            if rewrite {
-                store.checkpoint(&mut slot);
-            }
-            store.sessions.insert(id.clone(), Mutex::new(slot));
-            store
-                .index
-                .get_mut()
-                .unwrap_or_else(PoisonError::into_inner)
-                .insert(id);
-            store.count.fetch_add(1, Ordering::AcqRel);
-            store.observer.created(kind);
+        } = recovered;
+        let id: Arc<str> = session.id().into();
+        let kind = session.kind();
+        let mut slot = Slot {
+            id: id.clone(),
+            session,
+            mark: Mark::leased(durable, lease),
+            logged: 0,
+        };
+        if rewrite {
+            self.checkpoint(&mut slot);
         }
-        store
+        self.sessions.insert(id.clone(), Mutex::new(slot));
+        self.index
+            .write()
+            .unwrap_or_else(PoisonError::into_inner)
+            .insert(id);
+        self.count.fetch_add(1, Ordering::AcqRel);
+        self.observer.created(kind);
+    }
+
+    /// With a shared store, makes sure that session `id`, if it exists
+    /// anywhere, is here and held: a copy whose lease ran out is dropped
+    /// and the session claimed again (another replica may have stepped it
+    /// since). Another replica's session is `Unavailable` until its lease
+    /// is given back or runs out. Without a shared store, nothing to do.
+    fn bring(&self, id: &str) -> Result<()> {
+        let Some(shared) = &self.shared else {
+            return Ok(());
+        };
+        if self.held_here(id) {
+            return Ok(());
+        }
+        let _one = lock(&self.claiming);
+        if self.held_here(id) {
+            return Ok(());
+        }
+        self.drop_unheld(id);
+        match shared.claim(id).map_err(unreachable_store)? {
+            Claim::Absent(lease) => {
+                shared.release(&[lease]);
+                Ok(())
+            }
+            Claim::Held { holder, remaining } => Err(held_elsewhere(id, &holder, remaining)),
+            Claim::Stored(lease, stored) => {
+                if self.len() >= self.config.max_sessions {
+                    shared.release(&[lease]);
+                    return Err(self.exhausted());
+                }
+                match recover(&**shared, vec![stored]) {
+                    Ok(recovered) if !recovered.is_empty() => {
+                        for recovered in recovered {
+                            tracing::debug!(session_id = %id, sequence = recovered.durable, "session claimed from the shared state store");
+                            self.insert_recovered(recovered, Some(lease.clone()));
+                        }
+                        Ok(())
+                    }
+                    // Unservable (its checkpoint is set aside): not found.
+                    Ok(_) => {
+                        shared.release(&[lease]);
+                        Ok(())
+                    }
+                    Err(err) => {
+                        shared.release(&[lease]);
+                        Err(unreachable_store(err))
+                    }
+                }
+            }
+        }
+    }
+
+    fn held_here(&self, id: &str) -> bool {
+        self.sessions
+            .get(id)
+            .is_some_and(|entry| lock(entry.value()).mark.held())
+    }
+
+    /// Drops this replica's copy of `id` if its lease is no longer held
+    /// (the shared store keeps the session: this is not a delete).
+    fn drop_unheld(&self, id: &str) -> bool {
+        let removed = self
+            .sessions
+            .remove_if(id, |_, slot| !lock(slot).mark.held());
+        if let Some((key, slot)) = removed {
+            tracing::debug!(session_id = %key, "session released: its lease ran out or was taken");
+            self.forget(&key);
+            self.observer.removed(lock(&slot).kind(), Removal::Released);
+            return true;
+        }
+        false
+    }
+
+    /// With a shared store, the lease a new session `key` is created under
+    /// (`SessionExists` when it exists here or in the store, or another
+    /// replica holds it); `None` without one. Called under `claiming`.
+    fn claim_new(&self, key: &str) -> Result<Option<Lease>> {
+        let Some(shared) = &self.shared else {
+            return Ok(None);
+        };
+        if self.sessions.contains_key(key) {
+            return Err(Error::SessionExists(key.to_owned()));
+        }
+        match shared.claim(key).map_err(unreachable_store)? {
+            Claim::Absent(lease) => Ok(Some(lease)),
+            Claim::Stored(lease, _) => {
+                shared.release(&[lease]);
+                Err(Error::SessionExists(key.to_owned()))
+            }
+            Claim::Held { .. } => Err(Error::SessionExists(key.to_owned())),
+        }
+    }
+
+    /// Gives a lease back that no session took.
+    fn unclaim(&self, lease: Option<Lease>) {
+        if let (Some(shared), Some(lease)) = (&self.shared, lease) {
+            shared.release(&[lease]);
+        }
     }
 
     /// What keeps the sessions, for the logs; `None` in memory only.
@@ -219,6 +344,14 @@ impl SessionStore {
             }
         }
         journal.close();
+        if let Some(shared) = &self.shared {
+            let leases: Vec<Lease> = self
+                .sessions
+                .iter()
+                .filter_map(|entry| lock(entry.value()).mark.lease().cloned())
+                .collect();
+            shared.release(&leases);
+        }
         tracing::info!(
             checkpoints = written,
             sessions = self.len(),
@@ -228,11 +361,11 @@ impl SessionStore {
 
     /// A new session's slot, its first checkpoint written (create and
     /// restore: nothing of it is durable yet).
-    fn admitted(&self, id: Arc<str>, session: Session) -> Mutex<Slot> {
+    fn admitted(&self, id: Arc<str>, session: Session, lease: Option<Lease>) -> Mutex<Slot> {
         let mut slot = Slot {
             id,
             session,
-            mark: Mark::default(),
+            mark: Mark::leased(0, lease),
             logged: 0,
         };
         self.checkpoint(&mut slot);
@@ -271,9 +404,12 @@ impl SessionStore {
 
     /// Tells the journal a session is gone; called under the map's lock, so
     /// that a session created again under the same id comes after it.
-    fn gone(&self, id: &Arc<str>) {
+    fn gone(&self, slot: &Slot) {
         if let Some(journal) = &self.journal {
-            journal.submit(Change::Delete { id: id.clone() });
+            journal.submit(Change::Delete {
+                id: slot.id.clone(),
+                mark: slot.mark.clone(),
+            });
         }
     }
 
@@ -319,15 +455,22 @@ impl SessionStore {
         self.reserve()?;
         let inserted = loop {
             let key: Arc<str> = id.clone().unwrap_or_else(generate_id).into();
+            let _one = self.shared.as_ref().map(|_| lock(&self.claiming));
+            let lease = match self.claim_new(&key) {
+                Ok(lease) => lease,
+                Err(Error::SessionExists(_)) if id.is_none() => continue,
+                Err(err) => break Err(err),
+            };
             match self.sessions.entry(key.clone()) {
                 Entry::Occupied(_) if id.is_some() => {
+                    self.unclaim(lease);
                     break Err(Error::SessionExists(key.to_string()));
                 }
-                Entry::Occupied(_) => continue,
+                Entry::Occupied(_) => self.unclaim(lease),
                 Entry::Vacant(vacant) => {
                     session.set_id(key.to_string());
                     let summary = session.summary();
-                    vacant.insert(self.admitted(key.clone(), session));
+                    vacant.insert(self.admitted(key.clone(), session, lease));
                     break Ok((key, summary));
                 }
             }
@@ -356,10 +499,15 @@ impl SessionStore {
                 (n < max).then_some(n + 1)
             })
             .map(|_| ())
-            .map_err(|_| {
-                self.observer.session_limit_reached();
-                Error::ResourceExhausted(format!("the server holds its maximum of {max} sessions"))
-            })
+            .map_err(|_| self.exhausted())
+    }
+
+    fn exhausted(&self) -> Error {
+        self.observer.session_limit_reached();
+        Error::ResourceExhausted(format!(
+            "the server holds its maximum of {} sessions",
+            self.config.max_sessions
+        ))
     }
 
     /// A step refused outside `step` (a batch's duplicate), told to the observer.
@@ -378,10 +526,14 @@ impl SessionStore {
         f: impl FnOnce(&mut Slot) -> T,
     ) -> Result<T> {
         require_id("session_id", id)?;
+        self.bring(id)?;
         match self.sessions.get(id) {
             Some(entry) => {
                 let mut session = lock(entry.value());
                 caller.check(access, session.owner(), id)?;
+                if let Some(lease) = session.mark.lease() {
+                    lease.touch();
+                }
                 Ok(f(&mut session))
             }
             None => Err(Error::SessionNotFound(id.to_owned())),
@@ -491,6 +643,7 @@ impl SessionStore {
         let key: Arc<str> = session.id().into();
         let summary = session.summary();
         let kind = session.kind();
+        self.bring(&key)?;
         if let Some(entry) = self.sessions.get(&key) {
             if !replace {
                 return Err(Error::SessionExists(key.to_string()));
@@ -505,13 +658,22 @@ impl SessionStore {
             return Ok(summary);
         }
         self.reserve()?;
+        let _one = self.shared.as_ref().map(|_| lock(&self.claiming));
+        let lease = match self.claim_new(&key) {
+            Ok(lease) => lease,
+            Err(err) => {
+                self.count.fetch_sub(1, Ordering::AcqRel);
+                return Err(err);
+            }
+        };
         match self.sessions.entry(key.clone()) {
             Entry::Occupied(_) => {
                 self.count.fetch_sub(1, Ordering::AcqRel);
+                self.unclaim(lease);
                 Err(Error::SessionExists(key.to_string()))
             }
             Entry::Vacant(vacant) => {
-                vacant.insert(self.admitted(key.clone(), session));
+                vacant.insert(self.admitted(key.clone(), session, lease));
                 self.index
                     .write()
                     .unwrap_or_else(PoisonError::into_inner)
@@ -524,13 +686,14 @@ impl SessionStore {
 
     pub fn delete(&self, caller: &Caller, id: &str) -> Result<()> {
         require_id("session_id", id)?;
+        self.bring(id)?;
         let mut refused = None;
         let removed = self.sessions.remove_if(id, |_, session| {
             let check = caller.check(Access::Delete, lock(session).owner(), id);
             let allowed = check.is_ok();
             refused = check.err();
             if allowed {
-                self.gone(&lock(session).id);
+                self.gone(&lock(session));
             }
             allowed
         });
@@ -624,6 +787,17 @@ impl SessionStore {
     /// Removes every session idle for at least the TTL; returns how many.
     /// A session in use right now is never evicted.
     pub fn evict_idle(&self, now: Instant) -> usize {
+        if self.shared.is_some() {
+            let unheld: Vec<Arc<str>> = self
+                .sessions
+                .iter()
+                .filter(|e| e.value().try_lock().is_ok_and(|s| !s.mark.held()))
+                .map(|e| e.key().clone())
+                .collect();
+            for key in unheld {
+                self.drop_unheld(&key);
+            }
+        }
         let Some(ttl) = self.config.idle_ttl else {
             return 0;
         };
@@ -636,9 +810,12 @@ impl SessionStore {
         let mut evicted = 0;
         for key in expired {
             let removed = self.sessions.remove_if(&key, |_, s| {
-                let expired = s.try_lock().is_ok_and(|s| s.idle_for(now) >= ttl);
+                let Ok(slot) = s.try_lock() else {
+                    return false;
+                };
+                let expired = slot.idle_for(now) >= ttl;
                 if expired {
-                    self.gone(&key);
+                    self.gone(&slot);
                 }
                 expired
             });
@@ -656,7 +833,12 @@ impl SessionStore {
     /// Starts the background task that evicts idle sessions (none without a
     /// TTL). It stops by itself once the store is dropped.
     pub fn spawn_evictor(self: &Arc<Self>) -> Option<tokio::task::JoinHandle<()>> {
-        let ttl = self.config.idle_ttl?;
+        // With a shared store it also drops the copies whose lease ran out.
+        let ttl = match (self.config.idle_ttl, &self.shared) {
+            (Some(ttl), _) => ttl,
+            (None, Some(_)) => Duration::from_secs(4),
+            (None, None) => return None,
+        };
         let period = (ttl / 4).clamp(Duration::from_millis(50), Duration::from_secs(30));
         let store: Weak<Self> = Arc::downgrade(self);
         Some(tokio::spawn(async move {
@@ -668,6 +850,26 @@ impl SessionStore {
                 store.evict_idle(Instant::now());
             }
         }))
+    }
+}
+
+/// A shared store that did not answer a claim: the call may be retried.
+fn unreachable_store(err: super::durability::BackendError) -> Error {
+    Error::Unavailable {
+        reason: format!("the shared state store did not answer: {err}"),
+        retry_after: None,
+    }
+}
+
+fn held_elsewhere(id: &str, holder: &str, remaining: Duration) -> Error {
+    Error::Unavailable {
+        reason: format!(
+            "session {} is held by replica {} for up to {} ms more (its lease); retry",
+            skyhold_control::echo(id),
+            skyhold_control::echo(holder),
+            remaining.as_millis()
+        ),
+        retry_after: Some(remaining),
     }
 }
 

@@ -183,8 +183,19 @@ class AsyncStepStream:
         session_id, sequence = session.session_id, session.take_sequence()
         fill_step_request(message.step, session_id, sequence, dt, attitude, reference, gyro, airspeed, reference_rates)
         session._replay.sent(message.step)
+
+        async def answer() -> StepResult:
+            return stream_result(session_id, sequence, await self._lockstep.exchange(message))
+
+        retry = self._lockstep._client.retry
         try:
-            result = stream_result(session_id, sequence, await self._lockstep.exchange(message))
+            try:
+                result = await answer()
+            except SkyholdError as error:
+                # As in `StepStream.step`: a step answered UNAVAILABLE is sent again.
+                if not retry.retryable(error):
+                    raise
+                result = await call_with_retry_async(retry, answer, failed=error)
         except SkyholdError as error:
             if not is_behind(error):
                 raise

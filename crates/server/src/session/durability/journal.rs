@@ -103,16 +103,23 @@ impl Journal {
             return;
         };
         let ticket = self.submitted.load(Ordering::Relaxed) + 1;
-        let item = match tx.try_send((ticket, change)) {
+        // Counted before the writer can see it, so it never counts down first.
+        if let Some(lease) = change.mark().lease() {
+            lease.submitted();
+        }
+        let refused = match tx.try_send((ticket, change)) {
             Ok(()) => None,
-            Err(TrySendError::Full(item)) => Some(item),
-            Err(TrySendError::Disconnected(_)) => return,
-        };
-        if let Some(item) = item {
-            tracing::debug!("the state store is behind: waiting for it");
-            if tx.send(item).is_err() {
-                return;
+            Err(TrySendError::Full(item)) => {
+                tracing::debug!("the state store is behind: waiting for it");
+                tx.send(item).err().map(|e| e.0)
             }
+            Err(TrySendError::Disconnected(item)) => Some(item),
+        };
+        if let Some((_, change)) = refused {
+            if let Some(lease) = change.mark().lease() {
+                lease.committed();
+            }
+            return;
         }
         self.submitted.store(ticket, Ordering::Release);
     }
@@ -227,6 +234,9 @@ fn write_loop(
         for change in &changes {
             if let Some((mark, sequence)) = change.durable() {
                 mark.set(sequence);
+            }
+            if let Some(lease) = change.mark().lease() {
+                lease.committed();
             }
         }
         changes.clear();

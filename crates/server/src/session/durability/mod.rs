@@ -11,22 +11,29 @@
 //! - `redb_backend`: an embedded crash-safe file on one machine
 //!   (`--state-dir DIR`, the default). Without a backend (`--state-dir ''`)
 //!   the store keeps its sessions in memory only.
+//! - `redis_backend`: Redis, shared by a replica set (`--state-url`), where
+//!   a replica serves a session only under its lease (`lease`).
 
 mod journal;
+mod lease;
 mod mark;
 mod recover;
 mod redb_backend;
+mod redis_backend;
 
 use std::sync::Arc;
+use std::time::Duration;
 
 use skyhold_control::StepInput;
 
 use super::controller_session::SessionSnapshot;
 
 pub use journal::{Journal, JournalConfig};
+pub use lease::Lease;
 pub use mark::Mark;
 pub use recover::{Recovered, recover};
 pub use redb_backend::{DATABASE_FILE, Redb};
+pub use redis_backend::RedisStore;
 
 /// One change of the store, in the order the store made it.
 #[derive(Debug)]
@@ -47,10 +54,18 @@ pub enum Change {
         mark: Mark,
     },
     /// The session is gone (deleted, evicted): checkpoint and log.
-    Delete { id: Arc<str> },
+    Delete { id: Arc<str>, mark: Mark },
 }
 
 impl Change {
+    fn mark(&self) -> &Mark {
+        match self {
+            Change::Checkpoint { mark, .. }
+            | Change::Step { mark, .. }
+            | Change::Delete { mark, .. } => mark,
+        }
+    }
+
     /// The sequence number that is durable once this change is committed,
     /// and where to say so.
     fn durable(&self) -> Option<(&Mark, u64)> {
@@ -107,4 +122,28 @@ pub trait Backend: Send + Sync + 'static {
 
     /// Writes `changes` in order, all or nothing.
     fn commit(&self, changes: &[Change]) -> Result<(), BackendError>;
+}
+
+/// What claiming a session of a shared store found.
+#[derive(Debug)]
+pub enum Claim {
+    /// The store has no such session; this replica holds its lease (to
+    /// create it, or to give the lease back).
+    Absent(Lease),
+    /// The session as stored; this replica holds its lease.
+    Stored(Lease, Stored),
+    /// Another replica holds the session, for up to `remaining` more.
+    Held { holder: String, remaining: Duration },
+}
+
+/// A store that replicas share: a replica serves a session only while it
+/// holds the session's lease, and writes it only under that lease.
+pub trait Shared: Backend {
+    /// Takes the lease of `id` unless another replica holds it, and reads
+    /// the session back.
+    fn claim(&self, id: &str) -> Result<Claim, BackendError>;
+
+    /// Gives `leases` back (their changes committed), so that another
+    /// replica may take the sessions at once.
+    fn release(&self, leases: &[Lease]);
 }

@@ -175,7 +175,7 @@ impl Backend for Redb {
                             run[at] =
                                 u8::try_from(run.len() - at - 1).expect("a record fits a byte");
                         }
-                        Change::Delete { id } => {
+                        Change::Delete { id, .. } => {
                             runs.remove(id);
                             let id: &str = id;
                             clear_log(&mut log, id)?;
