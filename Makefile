@@ -55,7 +55,7 @@ deploy-check:
 	$(MAKE) -C clients/python deps
 	.venv/bin/kubernetes-validate --strict --quiet deploy/kubernetes/*.yaml
 
-ci: fmt-check check-layers check-features buf-lint buf-breaking clippy python-lint deploy-check test test-cluster fuzz-ci soak-ci
+ci: fmt-check check-layers check-features buf-lint buf-breaking clippy python-lint deploy-check test test-cluster test-container fuzz-ci soak-ci
 
 fmt-check:
 	$(CARGO) fmt --all --check

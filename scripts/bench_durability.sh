@@ -3,9 +3,11 @@
 # (docs/benchmarks.md, "Durability"): the stream (64 sessions on 64 streams)
 # and batch (1,000 sessions in batches of 1,000) runs of `skyhold bench`,
 # each with the in-process server's sessions in memory (`--state-dir ''`)
-# and on a state directory (the default of `skyhold serve`), alternated
-# ROUNDS times so that the machine's drift hits both alike; then the time
-# `skyhold serve` takes to restore RESTORE_SESSIONS stored sessions.
+# and on a state directory (the default of `skyhold serve`), and, when
+# redis-server is installed, in a Redis of its own on a loopback port (as a
+# replica set's `--state-url`), alternated ROUNDS times so that the
+# machine's drift hits all alike; then the time `skyhold serve` takes to
+# restore RESTORE_SESSIONS stored sessions.
 #
 #   scripts/bench_durability.sh                        # 5 s runs, 2 rounds, 100,000 sessions
 #   BENCH_DURATION=2 ROUNDS=1 RESTORE_SESSIONS=10000 scripts/bench_durability.sh
@@ -22,7 +24,8 @@ ROUNDS=${ROUNDS:-2}
 RESTORE_SESSIONS=${RESTORE_SESSIONS:-100000}
 BIN=target/release/skyhold
 STATE=$(mktemp -d -t skyhold-bench-state-XXXXXX)
-trap 'rm -rf "$STATE"' EXIT
+REDIS_PID=
+trap '[ -n "$REDIS_PID" ] && kill "$REDIS_PID"; rm -rf "$STATE"' EXIT
 mkdir -p "$OUT"
 
 cargo build --release --quiet
@@ -41,6 +44,21 @@ bench() {
 }
 
 echo "date: $(date -u +%Y-%m-%dT%H:%M:%SZ), nproc: $(nproc), loadavg: $(cut -d' ' -f1-3 /proc/loadavg)"
+# A Redis persisting nothing (what its own persistence costs is Redis's);
+# each run gets a fresh database number.
+REDIS_URL=
+if command -v redis-server >/dev/null; then
+    REDIS_PORT=$(python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
+    redis-server --bind 127.0.0.1 --port "$REDIS_PORT" --save '' --appendonly no --dir "$STATE" >/dev/null &
+    REDIS_PID=$!
+    for _ in $(seq 1 100); do
+        (echo >"/dev/tcp/127.0.0.1/$REDIS_PORT") 2>/dev/null && break
+        sleep 0.05
+    done
+    REDIS_URL="redis://127.0.0.1:$REDIS_PORT"
+else
+    echo "redis-server not installed: the shared store's rows are left out"
+fi
 STREAM=(--mode stream --sessions 64 --streams 64)
 BATCH=(--mode batch --sessions 1000 --batch-size 1000)
 for round in $(seq 1 "$ROUNDS"); do
@@ -48,27 +66,33 @@ for round in $(seq 1 "$ROUNDS"); do
     bench "durability_stream_durable_$round" "${STREAM[@]}" --state-dir "$STATE/stream-$round"
     bench "durability_batch_memory_$round" "${BATCH[@]}"
     bench "durability_batch_durable_$round" "${BATCH[@]}" --state-dir "$STATE/batch-$round"
+    if [ -n "$REDIS_URL" ]; then
+        bench "durability_stream_redis_$round" "${STREAM[@]}" --state-url "$REDIS_URL/$((2 * round))"
+        bench "durability_batch_redis_$round" "${BATCH[@]}" --state-url "$REDIS_URL/$((2 * round + 1))"
+    fi
 done
 
-python3 - "$OUT" "$ROUNDS" <<'EOF'
+python3 - "$OUT" "$ROUNDS" "$REDIS_URL" <<'EOF'
 import json, sys
-out, rounds = sys.argv[1], int(sys.argv[2])
+out, rounds, redis = sys.argv[1], int(sys.argv[2]), bool(sys.argv[3])
 def throughput(name):
     records = json.load(open(f"{out}/{name}.json"))
     [control] = [r for r in records if r["service"] == "control"]
     assert control["errors"] == 0, f"{name}: {control['errors']} errors"
     return control["throughput_steps_per_s"]
 print()
-print("| run | round | in memory, steps/s | durable, steps/s | durable / memory |")
-print("|---|---|---|---|---|")
+stores = [("durable", "redb file")] + ([("redis", "Redis")] if redis else [])
+print("| run | store | round | in memory, steps/s | stored, steps/s | stored / memory |")
+print("|---|---|---|---|---|---|")
 for form in ("stream", "batch"):
-    ratios = []
-    for r in range(1, rounds + 1):
-        mem = throughput(f"durability_{form}_memory_{r}")
-        dur = throughput(f"durability_{form}_durable_{r}")
-        ratios.append(dur / mem)
-        print(f"| {form} | {r} | {mem:,.0f} | {dur:,.0f} | {dur / mem:.3f} |")
-    print(f"| {form} | mean | | | {sum(ratios) / len(ratios):.3f} |")
+    for store, label in stores:
+        ratios = []
+        for r in range(1, rounds + 1):
+            mem = throughput(f"durability_{form}_memory_{r}")
+            dur = throughput(f"durability_{form}_{store}_{r}")
+            ratios.append(dur / mem)
+            print(f"| {form} | {label} | {r} | {mem:,.0f} | {dur:,.0f} | {dur / mem:.3f} |")
+        print(f"| {form} | {label} | mean | | | {sum(ratios) / len(ratios):.3f} |")
 EOF
 
 # Restore: RESTORE_SESSIONS sessions created (each stepped a few times) on a

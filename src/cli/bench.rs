@@ -63,6 +63,9 @@ pub struct BenchArgs {
     /// sessions there, for `skyhold serve --state-dir` to restore.
     #[arg(long)]
     pub state_dir: Option<PathBuf>,
+    /// Keep them in this Redis instead (as `skyhold serve --state-url`).
+    #[arg(long, conflicts_with = "state_dir")]
+    pub state_url: Option<String>,
     /// Worker threads of the in-process servers, and the control server's
     /// batch threads (`--batch-threads` of `skyhold serve`).
     #[arg(long, default_value_t = 1)]
@@ -118,6 +121,7 @@ impl BenchArgs {
             view: parse_view(&self.view).map_err(|e| format!("--view: {e}"))?,
             address: self.address,
             state_dir: self.state_dir.clone(),
+            state_url: self.state_url.clone(),
             server_threads: self.server_threads,
             client_threads: self.client_threads,
         })

@@ -97,13 +97,14 @@ fn signal(server: &Served, which: &str) {
 /// Redis, replicas a and b on it (with their extra arguments), and a twin
 /// server in memory; the sessions created on a and on the twin.
 struct Pair {
-    redis: Redis,
-    a: Served,
-    _b: Served,
-    _twin_server: Served,
     ca: ControlServiceClient<Channel>,
     cb: ControlServiceClient<Channel>,
     twin: ControlServiceClient<Channel>,
+    a: Served,
+    _b: Served,
+    _twin_server: Served,
+    // Dropped last: the replicas' writers never see it gone.
+    redis: Redis,
 }
 
 async fn pair(a_args: &[&str], b_args: &[&str]) -> Pair {
@@ -232,4 +233,37 @@ async fn a_replica_paused_past_its_lease_does_not_serve_the_session_again() {
     assert_eq!(status.code(), Code::Unavailable, "{status:?}");
     assert!(status.message().contains(r#"replica "b""#), "{status:?}");
     step_like_twins(&mut set.cb, &mut set.twin, 21..=30).await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_idle_session_expires_from_redis_after_the_session_ttl() {
+    let idle = ["--session-ttl", "1s", "--lease-ttl", "500ms"];
+    let mut set = pair(&idle, &idle).await;
+    step_like_twins(&mut set.ca, &mut set.twin, 1..=5).await;
+    // Nobody calls: a lets the leases run out, Redis the keys (a call on
+    // the session would keep it alive, as on one server).
+    tokio::time::sleep(Duration::from_secs(3)).await;
+    let deadline = Instant::now() + Duration::from_secs(20);
+    loop {
+        let request = proto::GetSessionRequest { session_id: id(0) };
+        match set.cb.get_session(request).await {
+            Err(status) if status.code() == Code::NotFound => break,
+            Err(status) if status.code() == Code::Unavailable => {}
+            other => assert!(Instant::now() < deadline, "{other:?}"),
+        }
+        assert!(Instant::now() < deadline, "the idle session did not expire");
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_session_idle_past_its_lease_is_taken_back_by_its_replica_and_steps_on() {
+    // Commits lag past the lease: a lease with changes queued is renewed.
+    let short = ["--lease-ttl", "300ms", "--commit-interval", "1s"];
+    let mut set = pair(&short, &short).await;
+    step_like_twins(&mut set.ca, &mut set.twin, 1..=5).await;
+    // Committed, then unused for several leases: a takes it back at its
+    // next call (nobody else took it) and goes on from its own copy.
+    tokio::time::sleep(Duration::from_millis(1800)).await;
+    step_like_twins(&mut set.ca, &mut set.twin, 6..=10).await;
 }

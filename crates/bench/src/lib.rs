@@ -61,6 +61,8 @@ pub struct BenchConfig {
     /// sessions in memory. With one, the memory mode leaves its sessions
     /// there (so that a restart's restore of them can be timed).
     pub state_dir: Option<std::path::PathBuf>,
+    /// Or in this Redis (as `skyhold serve --state-url`).
+    pub state_url: Option<String>,
     pub server_threads: usize,
     pub client_threads: usize,
 }
@@ -115,7 +117,11 @@ pub fn run(config: &BenchConfig) -> Result<Vec<Record>, BenchError> {
                 .map(|m| config.sessions_for(*m))
                 .max()
                 .unwrap_or(1);
-            servers.start_control(needed + 1, config.state_dir.clone())?
+            servers.start_control(
+                needed + 1,
+                config.state_dir.clone(),
+                config.state_url.clone(),
+            )?
         }
     };
     let client = tokio::runtime::Builder::new_multi_thread()
@@ -149,7 +155,7 @@ pub fn run(config: &BenchConfig) -> Result<Vec<Record>, BenchError> {
                         config.controller,
                         &config.preset,
                         config.batch_size,
-                        config.state_dir.is_some(),
+                        config.state_dir.is_some() || config.state_url.is_some(),
                     )
                     .await?;
                     memory_record(config, memory)

@@ -55,11 +55,13 @@ impl InProcess {
 
     /// Starts the real control server (`skyhold::service::serve`, the same
     /// code as `skyhold serve`) with room for `max_sessions` sessions, its
-    /// sessions in `state_dir` (`None`: in memory).
+    /// sessions in `state_dir`, or in the Redis at `state_url` (neither: in
+    /// memory).
     pub fn start_control(
         &mut self,
         max_sessions: usize,
         state_dir: Option<std::path::PathBuf>,
+        state_url: Option<String>,
     ) -> Result<SocketAddr, BenchError> {
         let (listener, addr) = Self::bind()?;
         let options = ServerOptions {
@@ -68,6 +70,8 @@ impl InProcess {
             session_ttl: None,
             max_message_size: MAX_MESSAGE_BYTES,
             state_dir,
+            state_url,
+            replica_name: Some("bench".into()),
             batch_threads: self.threads,
             ..ServerOptions::default()
         };

@@ -41,10 +41,14 @@ class SkyholdError(Exception):
         index: for a batch item, its position in the request; else None.
         replica: the replica that refused the call (its `x-skyhold-replica`),
             when the server named one; None for a batch or stream item.
+        retry_delay: seconds the server asked the client to wait before
+            trying again (`google.rpc.RetryInfo`, or a stream or batch
+            item's `retry_delay`), when it said; the retry policy honours it.
     """
 
     code: grpc.StatusCode = grpc.StatusCode.UNKNOWN
     replica: str | None = None
+    retry_delay: float | None = None
 
     def __init__(
         self,
@@ -175,6 +179,15 @@ def violations_of_status(status: status_pb2.Status) -> list[FieldViolation]:
     return found
 
 
+def retry_delay_of_status(status: status_pb2.Status) -> float | None:
+    """The delay of a `RetryInfo` detail, in seconds, if there is one."""
+    for detail in status.details:
+        info = error_details_pb2.RetryInfo()
+        if detail.Unpack(info) and info.HasField("retry_delay"):
+            return info.retry_delay.ToTimedelta().total_seconds()
+    return None
+
+
 def parse_status_details(trailing_metadata: Iterable[tuple[str, object]] | None) -> status_pb2.Status | None:
     """The `google.rpc.Status` in the trailers, or None when absent or garbled."""
     for key, value in trailing_metadata or ():
@@ -201,6 +214,8 @@ def from_rpc_error(error: grpc.RpcError) -> SkyholdError:
     status = parse_status_details(trailers)
     violations = violations_of_status(status) if status is not None else []
     exc = make_error(code, details, violations, status=status)
+    if status is not None:
+        exc.retry_delay = retry_delay_of_status(status)
     headers = error.initial_metadata() if hasattr(error, "initial_metadata") else None
     exc.replica = replica_of(cast("Iterable[tuple[str, object]] | None", headers), trailers)
     exc.__cause__ = error
@@ -226,4 +241,7 @@ def from_stream_error(error: grpc.RpcError) -> SkyholdError:
 def from_step_error(error: types_pb2.StepError, index: int | None = None) -> SkyholdError:
     """Converts a stream or batch item's `StepError` into a typed exception."""
     violations = [(v.field, v.description) for v in error.field_violations]
-    return make_error(status_code(error.code), error.message, violations, index=index)
+    exc = make_error(status_code(error.code), error.message, violations, index=index)
+    if error.HasField("retry_delay"):
+        exc.retry_delay = error.retry_delay.ToTimedelta().total_seconds()
+    return exc

@@ -29,7 +29,9 @@ class RetryPolicy:
 
     `max_attempts` counts the first try (1 disables retries). The n-th retry
     waits `min(max_backoff, initial_backoff * multiplier**(n-1))`, scaled by a
-    random factor in [1 - jitter, 1] so that many clients do not retry in step.
+    random factor in [1 - jitter, 1] so that many clients do not retry in step;
+    or, when the server said how long to wait (`SkyholdError.retry_delay`, a
+    replica set's lease of another replica), that long, up to `max_pushback`.
     """
 
     max_attempts: int = 4
@@ -38,12 +40,13 @@ class RetryPolicy:
     multiplier: float = 2.0
     jitter: float = 0.2
     codes: frozenset[grpc.StatusCode] = RETRYABLE
+    max_pushback: float = 10.0
 
     def __post_init__(self) -> None:
         if self.max_attempts < 1:
             raise ValueError("max_attempts must be at least 1")
-        if self.initial_backoff < 0 or self.max_backoff < 0 or self.multiplier < 1:
-            raise ValueError("backoffs must be >= 0 and multiplier >= 1")
+        if self.initial_backoff < 0 or self.max_backoff < 0 or self.multiplier < 1 or self.max_pushback < 0:
+            raise ValueError("backoffs and max_pushback must be >= 0 and multiplier >= 1")
         if not 0 <= self.jitter <= 1:
             raise ValueError("jitter must be in [0, 1]")
 
@@ -56,6 +59,13 @@ class RetryPolicy:
 
     def retryable(self, error: SkyholdError) -> bool:
         return error.code in self.codes
+
+    def wait(self, backoff: float, error: SkyholdError) -> float:
+        """The wait before retrying after `error`: the server's delay when it
+        gave one (at most `max_pushback`), else `backoff`."""
+        if error.retry_delay is not None:
+            return max(backoff, min(self.max_pushback, error.retry_delay))
+        return backoff
 
 
 NO_RETRY = RetryPolicy(max_attempts=1)
@@ -99,7 +109,7 @@ def call_with_retry(
                 raise
             if on_retry is not None:
                 on_retry(error)
-            sleep(wait)
+            sleep(policy.wait(wait, error))
 
 
 async def call_with_retry_async(
@@ -125,4 +135,4 @@ async def call_with_retry_async(
                 raise
             if on_retry is not None:
                 on_retry(error)
-            await asyncio.sleep(wait)
+            await asyncio.sleep(policy.wait(wait, error))

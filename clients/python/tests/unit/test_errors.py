@@ -110,3 +110,15 @@ def test_an_error_names_the_replica_from_its_trailers():
     refused = FakeRpcError(grpc.StatusCode.NOT_FOUND, "no such session", (("x-skyhold-replica", "replica-1"),))
     assert errors.from_rpc_error(refused).replica == "replica-1"
     assert errors.from_rpc_error(FakeRpcError(grpc.StatusCode.UNAVAILABLE, "down")).replica is None
+
+
+def test_a_retry_delay_is_read_from_retry_info_and_from_a_step_error():
+    info = error_details_pb2.RetryInfo()
+    info.retry_delay.FromMilliseconds(1500)
+    held = "session 'x' is held by replica 'b'"
+    exc = errors.from_rpc_error(FakeRpcError(grpc.StatusCode.UNAVAILABLE, held, _trailer(info)))
+    assert isinstance(exc, skyhold.Unavailable) and exc.retry_delay == 1.5
+    item = types_pb2.StepError(code=grpc.StatusCode.UNAVAILABLE.value[0], message=held)
+    item.retry_delay.FromMilliseconds(250)
+    assert errors.from_step_error(item).retry_delay == 0.25
+    assert errors.from_rpc_error(FakeRpcError(grpc.StatusCode.UNAVAILABLE, "down")).retry_delay is None

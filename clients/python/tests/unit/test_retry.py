@@ -34,6 +34,22 @@ def test_attempts_are_bounded_and_the_last_error_raised():
     assert len(calls) == 4 and waits == [0.001, 0.002, 0.004]
 
 
+def test_a_delay_the_server_asked_for_is_waited_up_to_max_pushback():
+    errors = [skyhold.Unavailable("held"), skyhold.Unavailable("held"), None]
+    errors[0].retry_delay, errors[1].retry_delay = 1.5, 60.0
+    waits = []
+
+    def attempt():
+        error = errors.pop(0)
+        if error is not None:
+            raise error
+        return "ok"
+
+    policy = RetryPolicy(max_attempts=4, initial_backoff=0.001, max_backoff=0.004, jitter=0.0, max_pushback=5.0)
+    assert call_with_retry(policy, attempt, sleep=waits.append) == "ok"
+    assert waits == [1.5, 5.0]
+
+
 def test_contract_errors_are_not_retried():
     calls = []
 

@@ -234,7 +234,12 @@ fn open_store(
         sync_commit: options.sync_commit,
     };
     if let Some(url) = &options.state_url {
-        let shared = RedisStore::open(url, &options.replica()?, options.lease_ttl)?;
+        let shared = RedisStore::open(
+            url,
+            &options.replica()?,
+            options.lease_ttl,
+            options.session_ttl,
+        )?;
         let journal = Journal::start(shared.clone(), journal_config, observer.clone())?;
         let store = SessionStore::shared(config, observer, journal, shared);
         tracing::info!(

@@ -184,6 +184,13 @@ impl From<Error> for proto::StepError {
     fn from(err: Error) -> Self {
         let code = code_of(&err) as i32;
         let message = err.to_string();
+        let retry_delay = match &err {
+            Error::Unavailable {
+                retry_after: Some(delay),
+                ..
+            } => prost_types::Duration::try_from(*delay).ok(),
+            _ => None,
+        };
         let violations = match err {
             Error::InvalidArgument(violations) => violations,
             Error::FailedPrecondition {
@@ -210,6 +217,7 @@ impl From<Error> for proto::StepError {
                     description: v.description,
                 })
                 .collect(),
+            retry_delay,
         }
     }
 }
@@ -228,6 +236,7 @@ pub fn shortened(error: &proto::StepError) -> proto::StepError {
             SHORT_ERROR_BYTES,
         ),
         field_violations: Vec::new(),
+        retry_delay: error.retry_delay,
     }
 }
 

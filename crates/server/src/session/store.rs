@@ -31,6 +31,9 @@ use super::observer::{Removal, StoreObserver, Unobserved};
 use super::page_token::PageTokens;
 use crate::error::{Error, Result};
 
+/// Locks that claims of a shared store's sessions take, by id.
+const CLAIM_LOCKS: usize = 64;
+
 /// Page size when a request asks for 0, and the largest page served.
 pub const DEFAULT_PAGE_SIZE: usize = 100;
 pub const MAX_PAGE_SIZE: usize = 1000;
@@ -107,9 +110,9 @@ pub struct SessionStore {
     batch_pool: Option<rayon::ThreadPool>,
     /// A store shared with other replicas: sessions are claimed from it.
     shared: Option<Arc<dyn Shared>>,
-    /// Held while a session is claimed, so that one claim of an id runs at
-    /// a time (claims are rare: a session's first call on this replica).
-    claiming: Mutex<()>,
+    /// One held while a session is claimed, chosen by its id, so that one
+    /// claim of an id runs at a time while other ids' claims go on.
+    claiming: Box<[Mutex<()>]>,
 }
 
 fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
@@ -135,7 +138,7 @@ impl SessionStore {
             journal: None,
             batch_pool: batch_pool(config.batch_threads),
             shared: None,
-            claiming: Mutex::new(()),
+            claiming: (0..CLAIM_LOCKS).map(|_| Mutex::new(())).collect(),
         }
     }
 
@@ -211,10 +214,12 @@ impl SessionStore {
     }
 
     /// With a shared store, makes sure that session `id`, if it exists
-    /// anywhere, is here and held: a copy whose lease ran out is dropped
-    /// and the session claimed again (another replica may have stepped it
-    /// since). Another replica's session is `Unavailable` until its lease
-    /// is given back or runs out. Without a shared store, nothing to do.
+    /// anywhere, is here and held with at least half its lease left (a
+    /// change made now lands before the lease could end): a copy whose lease
+    /// is older is renewed, or, if another replica took the session since,
+    /// dropped and the session claimed again. Another replica's session is
+    /// `Unavailable` until its lease is given back or runs out. Without a
+    /// shared store, nothing to do.
     fn bring(&self, id: &str) -> Result<()> {
         let Some(shared) = &self.shared else {
             return Ok(());
@@ -222,11 +227,19 @@ impl SessionStore {
         if self.held_here(id) {
             return Ok(());
         }
-        let _one = lock(&self.claiming);
+        let _one = self.claim_lock(id);
         if self.held_here(id) {
             return Ok(());
         }
-        self.drop_unheld(id);
+        // A lease that is old or ran out here, while no other replica took
+        // the session, is renewed as it is: the copy here, and the changes it
+        // has queued, are still the session.
+        if let Some(lease) = self.lapsed_lease(id)
+            && shared.reclaim(&lease).map_err(unreachable_store)?
+        {
+            return Ok(());
+        }
+        self.drop_unheld(id, true);
         match shared.claim(id).map_err(unreachable_store)? {
             Claim::Absent(lease) => {
                 shared.release(&[lease]);
@@ -260,18 +273,39 @@ impl SessionStore {
         }
     }
 
+    /// The lock a claim of `id` holds.
+    fn claim_lock(&self, id: &str) -> MutexGuard<'_, ()> {
+        use std::hash::{BuildHasher, RandomState};
+        static HASHER: std::sync::OnceLock<RandomState> = std::sync::OnceLock::new();
+        let hash = HASHER.get_or_init(RandomState::new).hash_one(id);
+        let at = usize::try_from(hash % CLAIM_LOCKS as u64).unwrap_or(0);
+        lock(&self.claiming[at])
+    }
+
+    /// The lease of this replica's copy of `id`, if it is not fresh and
+    /// was not lost to another replica.
+    fn lapsed_lease(&self, id: &str) -> Option<Lease> {
+        let entry = self.sessions.get(id)?;
+        let slot = lock(entry.value());
+        let lease = slot.mark.lease()?;
+        (!lease.fresh() && !lease.is_lost()).then(|| lease.clone())
+    }
+
     fn held_here(&self, id: &str) -> bool {
         self.sessions
             .get(id)
-            .is_some_and(|entry| lock(entry.value()).mark.held())
+            .is_some_and(|entry| lock(entry.value()).mark.fresh())
     }
 
     /// Drops this replica's copy of `id` if its lease is no longer held
-    /// (the shared store keeps the session: this is not a delete).
-    fn drop_unheld(&self, id: &str) -> bool {
-        let removed = self
-            .sessions
-            .remove_if(id, |_, slot| !lock(slot).mark.held());
+    /// (the shared store keeps the session: this is not a delete). Unless
+    /// `lost` says another replica has it, a copy whose changes are not all
+    /// committed is kept: a claim now would read the session without them.
+    fn drop_unheld(&self, id: &str, lost: bool) -> bool {
+        let removed = self.sessions.remove_if(id, |_, slot| {
+            let mark = &lock(slot).mark;
+            !mark.held() && (lost || !mark.lease().is_some_and(Lease::has_pending))
+        });
         if let Some((key, slot)) = removed {
             tracing::debug!(session_id = %key, "session released: its lease ran out or was taken");
             self.forget(&key);
@@ -338,7 +372,9 @@ impl SessionStore {
         let mut written = 0usize;
         for entry in &self.sessions {
             let mut slot = lock(entry.value());
-            if slot.logged > 0 {
+            // A copy whose lease ran out may not be written; its log is
+            // committed (it had nothing pending), so its next claim replays it.
+            if slot.logged > 0 && slot.mark.held() {
                 self.checkpoint(&mut slot);
                 written += 1;
             }
@@ -455,7 +491,7 @@ impl SessionStore {
         self.reserve()?;
         let inserted = loop {
             let key: Arc<str> = id.clone().unwrap_or_else(generate_id).into();
-            let _one = self.shared.as_ref().map(|_| lock(&self.claiming));
+            let _one = self.shared.as_ref().map(|_| self.claim_lock(&key));
             let lease = match self.claim_new(&key) {
                 Ok(lease) => lease,
                 Err(Error::SessionExists(_)) if id.is_none() => continue,
@@ -658,7 +694,7 @@ impl SessionStore {
             return Ok(summary);
         }
         self.reserve()?;
-        let _one = self.shared.as_ref().map(|_| lock(&self.claiming));
+        let _one = self.shared.as_ref().map(|_| self.claim_lock(&key));
         let lease = match self.claim_new(&key) {
             Ok(lease) => lease,
             Err(err) => {
@@ -795,7 +831,7 @@ impl SessionStore {
                 .map(|e| e.key().clone())
                 .collect();
             for key in unheld {
-                self.drop_unheld(&key);
+                self.drop_unheld(&key, false);
             }
         }
         let Some(ttl) = self.config.idle_ttl else {

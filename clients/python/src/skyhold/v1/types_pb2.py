@@ -22,25 +22,26 @@ _runtime_version.ValidateProtobufRuntimeVersion(
 _sym_db = _symbol_database.Default()
 
 
+from google.protobuf import duration_pb2 as google_dot_protobuf_dot_duration__pb2
 
 
-DESCRIPTOR = _descriptor_pool.Default().AddSerializedFile(b'\n\x16skyhold/v1/types.proto\x12\nskyhold.v1\"4\n\x08\x41ttitude\x12\x0c\n\x04roll\x18\x01 \x01(\x01\x12\r\n\x05pitch\x18\x02 \x01(\x01\x12\x0b\n\x03yaw\x18\x03 \x01(\x01\",\n\tBodyRates\x12\t\n\x01p\x18\x01 \x01(\x01\x12\t\n\x01q\x18\x02 \x01(\x01\x12\t\n\x01r\x18\x03 \x01(\x01\"=\n\x08Surfaces\x12\x0f\n\x07\x61ileron\x18\x01 \x01(\x01\x12\x10\n\x08\x65levator\x18\x02 \x01(\x01\x12\x0e\n\x06rudder\x18\x03 \x01(\x01\"A\n\x0cSurfaceFlags\x12\x0f\n\x07\x61ileron\x18\x01 \x01(\x08\x12\x10\n\x08\x65levator\x18\x02 \x01(\x08\x12\x0e\n\x06rudder\x18\x03 \x01(\x08\"4\n\x0e\x46ieldViolation\x12\r\n\x05\x66ield\x18\x01 \x01(\t\x12\x13\n\x0b\x64\x65scription\x18\x02 \x01(\t\"`\n\tStepError\x12\x0c\n\x04\x63ode\x18\x01 \x01(\x05\x12\x0f\n\x07message\x18\x02 \x01(\t\x12\x34\n\x10\x66ield_violations\x18\x03 \x03(\x0b\x32\x1a.skyhold.v1.FieldViolationb\x06proto3')
+DESCRIPTOR = _descriptor_pool.Default().AddSerializedFile(b'\n\x16skyhold/v1/types.proto\x12\nskyhold.v1\x1a\x1egoogle/protobuf/duration.proto\"4\n\x08\x41ttitude\x12\x0c\n\x04roll\x18\x01 \x01(\x01\x12\r\n\x05pitch\x18\x02 \x01(\x01\x12\x0b\n\x03yaw\x18\x03 \x01(\x01\",\n\tBodyRates\x12\t\n\x01p\x18\x01 \x01(\x01\x12\t\n\x01q\x18\x02 \x01(\x01\x12\t\n\x01r\x18\x03 \x01(\x01\"=\n\x08Surfaces\x12\x0f\n\x07\x61ileron\x18\x01 \x01(\x01\x12\x10\n\x08\x65levator\x18\x02 \x01(\x01\x12\x0e\n\x06rudder\x18\x03 \x01(\x01\"A\n\x0cSurfaceFlags\x12\x0f\n\x07\x61ileron\x18\x01 \x01(\x08\x12\x10\n\x08\x65levator\x18\x02 \x01(\x08\x12\x0e\n\x06rudder\x18\x03 \x01(\x08\"4\n\x0e\x46ieldViolation\x12\r\n\x05\x66ield\x18\x01 \x01(\t\x12\x13\n\x0b\x64\x65scription\x18\x02 \x01(\t\"\x90\x01\n\tStepError\x12\x0c\n\x04\x63ode\x18\x01 \x01(\x05\x12\x0f\n\x07message\x18\x02 \x01(\t\x12\x34\n\x10\x66ield_violations\x18\x03 \x03(\x0b\x32\x1a.skyhold.v1.FieldViolation\x12.\n\x0bretry_delay\x18\x04 \x01(\x0b\x32\x19.google.protobuf.Durationb\x06proto3')
 
 _globals = globals()
 _builder.BuildMessageAndEnumDescriptors(DESCRIPTOR, _globals)
 _builder.BuildTopDescriptorsAndMessages(DESCRIPTOR, 'skyhold.v1.types_pb2', _globals)
 if not _descriptor._USE_C_DESCRIPTORS:
   DESCRIPTOR._loaded_options = None
-  _globals['_ATTITUDE']._serialized_start=38
-  _globals['_ATTITUDE']._serialized_end=90
-  _globals['_BODYRATES']._serialized_start=92
-  _globals['_BODYRATES']._serialized_end=136
-  _globals['_SURFACES']._serialized_start=138
-  _globals['_SURFACES']._serialized_end=199
-  _globals['_SURFACEFLAGS']._serialized_start=201
-  _globals['_SURFACEFLAGS']._serialized_end=266
-  _globals['_FIELDVIOLATION']._serialized_start=268
-  _globals['_FIELDVIOLATION']._serialized_end=320
-  _globals['_STEPERROR']._serialized_start=322
-  _globals['_STEPERROR']._serialized_end=418
+  _globals['_ATTITUDE']._serialized_start=70
+  _globals['_ATTITUDE']._serialized_end=122
+  _globals['_BODYRATES']._serialized_start=124
+  _globals['_BODYRATES']._serialized_end=168
+  _globals['_SURFACES']._serialized_start=170
+  _globals['_SURFACES']._serialized_end=231
+  _globals['_SURFACEFLAGS']._serialized_start=233
+  _globals['_SURFACEFLAGS']._serialized_end=298
+  _globals['_FIELDVIOLATION']._serialized_start=300
+  _globals['_FIELDVIOLATION']._serialized_end=352
+  _globals['_STEPERROR']._serialized_start=355
+  _globals['_STEPERROR']._serialized_end=499
 # @@protoc_insertion_point(module_scope)

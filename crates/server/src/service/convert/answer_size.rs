@@ -65,6 +65,10 @@ pub fn batch_answer_bound(
         code: i32::MAX,
         message: "x".repeat(SHORT_ERROR_BYTES * 2),
         field_violations: Vec::new(),
+        retry_delay: Some(prost_types::Duration {
+            seconds: i64::MAX,
+            nanos: 999_999_999,
+        }),
     })
     .encoded_len();
     let answer: usize = steps
@@ -169,6 +173,7 @@ mod tests {
                 };
                 4
             ],
+            retry_delay: None,
         };
         let steps: Vec<_> = (0..20).map(|i| request(&format!("s{i}"))).collect();
         let mut answer = proto::StepBatchResponse {

@@ -29,6 +29,8 @@ pub(super) struct Inner {
     token: Arc<str>,
     /// Milliseconds since `origin()` after which the lease is not held.
     deadline: AtomicU64,
+    /// The lease's time, ms.
+    ttl: u64,
     /// Used since the last renewal.
     touched: AtomicBool,
     /// Changes submitted to the journal and not yet committed: the lease
@@ -58,6 +60,7 @@ impl Lease {
             id,
             token,
             deadline: AtomicU64::new(0),
+            ttl: u64::try_from(ttl.as_millis()).unwrap_or(u64::MAX),
             touched: AtomicBool::new(true),
             pending: AtomicU64::new(0),
             lost: AtomicBool::new(false),
@@ -77,6 +80,15 @@ impl Lease {
     pub fn held(&self) -> bool {
         !self.0.lost.load(Ordering::Acquire)
             && millis(Instant::now()) < self.0.deadline.load(Ordering::Acquire)
+    }
+
+    /// Whether at least half the lease's time is left: a change made now is
+    /// committed, or the lease renewed by the next round, before it ends.
+    /// A lease held but not fresh is renewed before the session is served.
+    pub fn fresh(&self) -> bool {
+        !self.0.lost.load(Ordering::Acquire)
+            && millis(Instant::now()).saturating_add(self.0.ttl / 2)
+                < self.0.deadline.load(Ordering::Acquire)
     }
 
     /// The session was used: renew the lease at the next round.
@@ -101,7 +113,7 @@ impl Lease {
         self.0.pending.fetch_sub(1, Ordering::AcqRel);
     }
 
-    pub(super) fn has_pending(&self) -> bool {
+    pub fn has_pending(&self) -> bool {
         self.0.pending.load(Ordering::Acquire) > 0
     }
 
@@ -117,7 +129,7 @@ impl Lease {
         self.0.lost.store(true, Ordering::Release);
     }
 
-    pub(super) fn is_lost(&self) -> bool {
+    pub fn is_lost(&self) -> bool {
         self.0.lost.load(Ordering::Acquire)
     }
 

@@ -52,4 +52,10 @@ impl Mark {
     pub fn held(&self) -> bool {
         self.lease().is_none_or(Lease::held)
     }
+
+    /// Whether the session may be served without renewing its lease first
+    /// (`Lease::fresh`); always without a lease.
+    pub fn fresh(&self) -> bool {
+        self.lease().is_none_or(Lease::fresh)
+    }
 }

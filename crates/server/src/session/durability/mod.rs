@@ -143,6 +143,12 @@ pub trait Shared: Backend {
     /// the session back.
     fn claim(&self, id: &str) -> Result<Claim, BackendError>;
 
+    /// Takes back a lease of this replica that ran out here, if no other
+    /// replica took the session since (then the copy here is still the
+    /// session, its queued changes included); `false`, and the lease
+    /// lost, if one did.
+    fn reclaim(&self, lease: &Lease) -> Result<bool, BackendError>;
+
     /// Gives `leases` back (their changes committed), so that another
     /// replica may take the sessions at once.
     fn release(&self, leases: &[Lease]);

@@ -4,8 +4,9 @@
 //! Keys of session ID, under one hash tag so that a Redis Cluster keeps
 //! them in one slot: `skyhold:{ID}:lease` (the lease's token, with its
 //! expiry; `lease.rs`), `skyhold:{ID}:checkpoint` (the sealed checkpoint),
-//! `skyhold:{ID}:label` (kind, preset, owner) and `skyhold:{ID}:log` (a
-//! hash: sequence -> step record, the steps since the checkpoint). A
+//! `skyhold:{ID}:label` (kind, preset, owner), `skyhold:{ID}:log` (a
+//! hash: sequence -> step record, the steps since the checkpoint) and
+//! `skyhold:{ID}:writer` (the token of the last write). A
 //! checkpoint set aside goes to `skyhold:aside:{ID}:REASON`.
 //!
 //! Every write is a script that first compares the lease with the writer's
@@ -40,26 +41,46 @@ const POOL: usize = 8;
 /// the arguments of one call).
 const STEPS_PER_CALL: usize = 1000;
 
-/// A commit: each write only under the writer's lease. ARGV: token, then
-/// `c` checkpoint label | `s` (sequence record)... | `d`.
+/// A commit: each write only under the writer's lease. ARGV: token, the
+/// session's expiry in ms (0: none), then `c` checkpoint label |
+/// `s` (sequence record)... | `d`.
 const WRITE: &str = r"
 if redis.call('GET', KEYS[1]) ~= ARGV[1] then return 0 end
-if ARGV[2] == 'c' then
-  redis.call('SET', KEYS[2], ARGV[3])
-  redis.call('SET', KEYS[3], ARGV[4])
+if ARGV[3] == 'c' then
+  redis.call('SET', KEYS[2], ARGV[4])
+  redis.call('SET', KEYS[3], ARGV[5])
   redis.call('DEL', KEYS[4])
-elseif ARGV[2] == 's' then
-  redis.call('HSET', KEYS[4], unpack(ARGV, 3))
+elseif ARGV[3] == 's' then
+  redis.call('HSET', KEYS[4], unpack(ARGV, 4))
 else
-  redis.call('DEL', KEYS[1], KEYS[2], KEYS[3], KEYS[4])
+  redis.call('DEL', KEYS[1], KEYS[2], KEYS[3], KEYS[4], KEYS[5])
+  return 1
+end
+redis.call('SET', KEYS[5], ARGV[1])
+if ARGV[2] ~= '0' then
+  for i = 2, 5 do redis.call('PEXPIRE', KEYS[i], ARGV[2]) end
 end
 return 1
 ";
 
+/// Takes a lease that ran out locally back under the same token, if it is
+/// still this one's, or nobody holds it and the last write was this
+/// lease's (nothing changed since: the local copy is the session). ARGV:
+/// token, ttl (ms). 1 if taken back, 0 if another replica has the session.
+const RECLAIM: &str = r"
+local held = redis.call('GET', KEYS[1])
+if held == ARGV[1] or (not held and redis.call('GET', KEYS[5]) == ARGV[1]) then
+  redis.call('SET', KEYS[1], ARGV[1], 'PX', ARGV[2])
+  return 1
+end
+return 0
+";
+
 /// Takes the lease unless another process holds it, then reads the
 /// session. ARGV: token, ttl (ms), this process's token prefix (a lease of
-/// its own that ran out locally is taken over). Returns {0, holder, pttl},
-/// {1} (no such session) or {2, checkpoint, label, log}.
+/// its own that ran out locally is taken over), the session's expiry (ms;
+/// 0: none). Returns {0, holder, pttl}, {1} (no such session) or
+/// {2, checkpoint, label, log}.
 const CLAIM: &str = r"
 local held = redis.call('GET', KEYS[1])
 if held and string.sub(held, 1, #ARGV[3]) ~= ARGV[3] then
@@ -68,13 +89,21 @@ end
 redis.call('SET', KEYS[1], ARGV[1], 'PX', ARGV[2])
 local checkpoint = redis.call('GET', KEYS[2])
 if not checkpoint then return {1} end
+if ARGV[4] ~= '0' then
+  for i = 2, 5 do redis.call('PEXPIRE', KEYS[i], ARGV[4]) end
+end
 return {2, checkpoint, redis.call('GET', KEYS[3]) or '', redis.call('HGETALL', KEYS[4])}
 ";
 
-/// ARGV: token, ttl (ms). 1 if renewed, 0 if the lease is another's.
+/// ARGV: token, ttl (ms), the session's expiry (ms; 0: none), which a
+/// renewal pushes back too (the session is in use). 1 if renewed, 0 if the
+/// lease is another's.
 const RENEW: &str = r"
 if redis.call('GET', KEYS[1]) ~= ARGV[1] then return 0 end
 redis.call('PEXPIRE', KEYS[1], ARGV[2])
+if ARGV[3] ~= '0' then
+  for i = 2, 5 do redis.call('PEXPIRE', KEYS[i], ARGV[3]) end
+end
 return 1
 ";
 
@@ -87,6 +116,7 @@ return 1
 struct Scripts {
     write: Script,
     claim: Script,
+    reclaim: Script,
     renew: Script,
     release: Script,
 }
@@ -97,6 +127,9 @@ pub struct RedisStore {
     pool: Mutex<Vec<Connection>>,
     scripts: Scripts,
     ttl: Duration,
+    /// A session's keys expire this long after it was last used by any
+    /// replica: written, claimed, or its lease renewed (ms; 0: never).
+    expiry: u64,
     /// `REPLICA#NONCE.`: every token of this process starts with it.
     prefix: String,
     claims: AtomicU64,
@@ -104,8 +137,8 @@ pub struct RedisStore {
     leases: Mutex<Vec<WeakLease>>,
 }
 
-fn keys(id: &str) -> [String; 4] {
-    ["lease", "checkpoint", "label", "log"].map(|k| format!("skyhold:{{{id}}}:{k}"))
+fn keys(id: &str) -> [String; 5] {
+    ["lease", "checkpoint", "label", "log", "writer"].map(|k| format!("skyhold:{{{id}}}:{k}"))
 }
 
 fn failed(what: &str) -> impl Fn(redis::RedisError) -> BackendError {
@@ -114,8 +147,15 @@ fn failed(what: &str) -> impl Fn(redis::RedisError) -> BackendError {
 
 impl RedisStore {
     /// Connects to `url` (checking that Redis answers) as replica `replica`,
-    /// whose leases last `ttl`, and starts the renewer.
-    pub fn open(url: &str, replica: &str, ttl: Duration) -> Result<Arc<Self>, BackendError> {
+    /// whose leases last `ttl`, and starts the renewer. A session no replica
+    /// used for `idle` expires from Redis (`--session-ttl`; `None` keeps it
+    /// until deleted).
+    pub fn open(
+        url: &str,
+        replica: &str,
+        ttl: Duration,
+        idle: Option<Duration>,
+    ) -> Result<Arc<Self>, BackendError> {
         let client = redis::Client::open(url)
             .map_err(|e| BackendError::Open(format!("--state-url {url:?}: {e}")))?;
         let nonce = std::time::SystemTime::now()
@@ -129,10 +169,12 @@ impl RedisStore {
             scripts: Scripts {
                 write: Script::new(WRITE),
                 claim: Script::new(CLAIM),
+                reclaim: Script::new(RECLAIM),
                 renew: Script::new(RENEW),
                 release: Script::new(RELEASE),
             },
             ttl,
+            expiry: idle.map_or(0, ms),
             prefix: format!("{replica}#{nonce:x}."),
             claims: AtomicU64::new(0),
             leases: Mutex::new(Vec::new()),
@@ -166,7 +208,7 @@ impl RedisStore {
                 connection.set_read_timeout(Some(IO_TIMEOUT))?;
                 connection.set_write_timeout(Some(IO_TIMEOUT))?;
                 let s = &self.scripts;
-                for script in [&s.write, &s.claim, &s.renew, &s.release] {
+                for script in [&s.write, &s.claim, &s.reclaim, &s.renew, &s.release] {
                     script.load(&mut connection)?;
                 }
                 connection
@@ -187,8 +229,9 @@ impl RedisStore {
         format!("{}{n}", self.prefix).into()
     }
 
-    /// Renews the leases in use, forgets those whose session is gone or
-    /// whose lease ran out unused.
+    /// Renews the leases in use; forgets those whose session is gone from
+    /// this replica or was lost to another. A lease that ran out unused is
+    /// kept: its session may take it back (`reclaim`) and be used again.
     fn renew_round(&self) {
         let mut due = Vec::new();
         self.leases
@@ -201,7 +244,7 @@ impl RedisStore {
                     due.push(lease);
                     true
                 }
-                Some(lease) => lease.held(),
+                Some(lease) => !lease.is_lost(),
                 None => false,
             });
         if due.is_empty() {
@@ -211,9 +254,10 @@ impl RedisStore {
         let sent = Instant::now();
         let mut pipe = redis::pipe();
         for lease in &due {
-            let [lease_key, ..] = keys(lease.id());
-            invoke(&mut pipe, &self.scripts.renew, &[&lease_key], |cmd| {
-                cmd.arg(lease.token()).arg(ttl);
+            let keys = keys(lease.id());
+            let keys: Vec<&str> = keys.iter().map(String::as_str).collect();
+            invoke(&mut pipe, &self.scripts.renew, &keys, |cmd| {
+                cmd.arg(lease.token()).arg(ttl).arg(self.expiry);
             });
         }
         match self.with_connection(|c| pipe.query::<Vec<i64>>(c)) {
@@ -224,7 +268,7 @@ impl RedisStore {
                     } else {
                         tracing::warn!(
                             token = lease.token(),
-                            "a session's lease was taken by another replica: it is not served here any more"
+                            "a session's lease ran out or was taken by another replica: it is not served here any more"
                         );
                         lease.lose();
                     }
@@ -277,7 +321,7 @@ impl Backend for RedisStore {
 
     fn set_aside(&self, id: &str, reason: &str) -> Result<String, BackendError> {
         let aside = format!("skyhold:aside:{{{id}}}:{reason}");
-        let [_, checkpoint, _, log] = keys(id);
+        let [_, checkpoint, _, log, _] = keys(id);
         self.with_connection(|c| {
             redis::pipe()
                 .atomic()
@@ -356,7 +400,7 @@ impl Backend for RedisStore {
             let keys: Vec<&str> = keys.iter().map(String::as_str).collect();
             for write in writes {
                 invoke(&mut pipe, &self.scripts.write, &keys, |cmd| {
-                    cmd.arg(lease.token());
+                    cmd.arg(lease.token()).arg(self.expiry);
                     match write {
                         Write::Checkpoint { bytes, label } => {
                             cmd.arg("c").arg(bytes).arg(label);
@@ -384,7 +428,7 @@ impl Backend for RedisStore {
                 tracing::warn!(
                     session_id = lease.id(),
                     token = lease.token(),
-                    "the session's lease was taken by another replica: its last changes here are not written, and it is not served here any more"
+                    "the session's lease ran out or was taken by another replica: its last changes here are not written, and it is not served here any more"
                 );
                 lease.lose();
             }
@@ -428,6 +472,7 @@ impl Shared for RedisStore {
                     .arg(&*token)
                     .arg(ms(self.ttl))
                     .arg(&self.prefix)
+                    .arg(self.expiry)
                     .invoke(c)
             })
             .map_err(|e| BackendError::Open(format!("the state store {}: {e}", self.url)))?;
@@ -485,6 +530,27 @@ impl Shared for RedisStore {
                 "the state store answered a claim of {id:?} with something unexpected"
             ))),
         }
+    }
+
+    fn reclaim(&self, lease: &Lease) -> Result<bool, BackendError> {
+        let keys = keys(lease.id());
+        let sent = Instant::now();
+        let taken: i64 = self
+            .with_connection(|c| {
+                self.scripts
+                    .reclaim
+                    .key(&keys[..])
+                    .arg(lease.token())
+                    .arg(ms(self.ttl))
+                    .invoke(c)
+            })
+            .map_err(|e| BackendError::Open(format!("the state store {}: {e}", self.url)))?;
+        if taken == 1 {
+            lease.renewed(sent, self.ttl);
+        } else {
+            lease.lose();
+        }
+        Ok(taken == 1)
     }
 
     fn release(&self, leases: &[Lease]) {
