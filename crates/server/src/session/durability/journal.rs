@@ -12,7 +12,7 @@
 //! changes stay queued meanwhile, so nothing is dropped while the disk is
 //! away. `close` commits everything submitted and stops the thread.
 
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::mpsc::{Receiver, SyncSender, TryRecvError, TrySendError, sync_channel};
 use std::sync::{Arc, Mutex, PoisonError};
 use std::thread::JoinHandle;
@@ -47,6 +47,8 @@ pub struct Journal {
     writer: Mutex<Option<JoinHandle<()>>>,
     /// The writer's thread, to wake it before its interval is over.
     waker: std::thread::Thread,
+    /// Set before waking it: the wake is meant (`gather`).
+    hurry: Arc<AtomicBool>,
     config: JournalConfig,
     describe: String,
 }
@@ -63,14 +65,17 @@ impl Journal {
         let (committed_tx, committed) = watch::channel(0);
         let describe = backend.describe();
         let submitted = Arc::new(AtomicU64::new(0));
+        let hurry = Arc::new(AtomicBool::new(false));
         let writer = {
             let submitted = submitted.clone();
+            let hurry = hurry.clone();
             std::thread::Builder::new()
                 .name("skyhold-journal".into())
                 .spawn(move || {
                     let report = Report {
                         observer: &*observer,
                         submitted: &submitted,
+                        hurry: &hurry,
                     };
                     write_loop(&*backend, &rx, config, &committed_tx, &report);
                 })?
@@ -80,6 +85,7 @@ impl Journal {
             submitted,
             committed,
             waker: writer.thread().clone(),
+            hurry,
             writer: Mutex::new(Some(writer)),
             config,
             describe,
@@ -130,7 +136,7 @@ impl Journal {
         let target = self.submitted.load(Ordering::Acquire);
         let mut committed = self.committed.clone();
         if *committed.borrow() < target {
-            self.waker.unpark();
+            self.wake();
         }
         async move {
             // An error means the writer has stopped: nothing more will come.
@@ -145,7 +151,7 @@ impl Journal {
             .lock()
             .unwrap_or_else(PoisonError::into_inner)
             .take();
-        self.waker.unpark();
+        self.wake();
         let writer = self
             .writer
             .lock()
@@ -159,6 +165,14 @@ impl Journal {
     }
 }
 
+impl Journal {
+    /// Cuts the writer's interval short.
+    fn wake(&self) {
+        self.hurry.store(true, Ordering::Release);
+        self.waker.unpark();
+    }
+}
+
 impl Drop for Journal {
     fn drop(&mut self) {
         self.close();
@@ -169,6 +183,21 @@ impl Drop for Journal {
 struct Report<'a> {
     observer: &'a dyn StoreObserver,
     submitted: &'a AtomicU64,
+    hurry: &'a AtomicBool,
+}
+
+/// Waits out the commit interval, parked, unless `settle` or `close` asks
+/// for a commit now. The flag is what counts: the channel parks the
+/// writer too, and an unpark can be taken by its wait instead of this one.
+fn gather(interval: Duration, hurry: &AtomicBool) {
+    let deadline = Instant::now() + interval;
+    while !hurry.swap(false, Ordering::AcqRel) {
+        let now = Instant::now();
+        if now >= deadline {
+            return;
+        }
+        std::thread::park_timeout(deadline - now);
+    }
 }
 
 fn write_loop(
@@ -192,7 +221,7 @@ fn write_loop(
         // every step (a system call and a context switch per step). `settle`
         // and `close` wake it early.
         if !config.sync_commit {
-            std::thread::park_timeout(config.commit_interval);
+            gather(config.commit_interval, report.hurry);
         }
         while batch.len() < MAX_BATCH {
             match rx.try_recv() {
