@@ -100,11 +100,29 @@ impl Served {
     }
 
     pub fn terminate(&self) {
+        self.signal("-TERM");
+    }
+
+    /// Sends `which` (`-TERM`, `-STOP`, `-CONT`, ...) to the process.
+    pub fn signal(&self, which: &str) {
         let status = Command::new("kill")
-            .args(["-TERM", &self.child.id().to_string()])
+            .args([which, &self.child.id().to_string()])
             .status()
             .unwrap();
         assert!(status.success());
+    }
+
+    /// A client of this server.
+    pub async fn client(
+        &self,
+    ) -> skyhold_proto::control_service_client::ControlServiceClient<tonic::transport::Channel>
+    {
+        skyhold_proto::control_service_client::ControlServiceClient::connect(format!(
+            "http://{}",
+            self.addr
+        ))
+        .await
+        .expect("connect")
     }
 
     /// Waits for the process to exit, at most `limit` (then the test fails).

@@ -14,22 +14,14 @@ use std::time::Duration;
 use common::certs::Scratch;
 use common::served::{BIN, Served};
 use common::{comparable, create, session_info, step_request, stream_step};
-use skyhold_proto::control_service_client::ControlServiceClient;
 use skyhold_proto::{self as proto, ControllerKind, step_stream_response};
 use tonic::Code;
-use tonic::transport::Channel;
 
 const KINDS: [ControllerKind; 3] = [
     ControllerKind::Composite,
     ControllerKind::Backstepping,
     ControllerKind::Cascade,
 ];
-
-async fn connect(server: &Served) -> ControlServiceClient<Channel> {
-    ControlServiceClient::connect(format!("http://{}", server.addr))
-        .await
-        .expect("connect")
-}
 
 fn durable(dir: &Scratch, extra: &[&str]) -> Served {
     let dir = dir.0.to_str().unwrap();
@@ -78,9 +70,9 @@ async fn sessions_survive_sigkill_mid_stream_and_resume_bit_identical_after_repl
     // replay has work to do; checkpoints every 40 steps mix both halves.
     let options = ["--commit-interval", "300ms", "--checkpoint-every", "40"];
     let twin_server = Served::start(&[]);
-    let mut twin = connect(&twin_server).await;
+    let mut twin = twin_server.client().await;
     let mut server = durable(&dir, &options);
-    let mut client = connect(&server).await;
+    let mut client = server.client().await;
     let mut replayers: Vec<Replayer> = Vec::new();
     for (i, kind) in KINDS.into_iter().enumerate() {
         let id = format!("crash-{i}");
@@ -120,7 +112,7 @@ async fn sessions_survive_sigkill_mid_stream_and_resume_bit_identical_after_repl
     drop(streams);
 
     let server = durable(&dir, &options);
-    let mut client = connect(&server).await;
+    let mut client = server.client().await;
     let mut replayed = 0;
     for (i, replayer) in replayers.iter_mut().enumerate() {
         let id = format!("crash-{i}");
@@ -197,7 +189,7 @@ async fn sessions_survive_sigkill_mid_stream_and_resume_bit_identical_after_repl
 async fn a_graceful_stop_commits_everything_and_sync_commit_answers_only_committed_steps() {
     let dir = Scratch::new("durable-stop");
     let mut server = durable(&dir, &["--commit-interval", "10s", "--sync-commit"]);
-    let mut client = connect(&server).await;
+    let mut client = server.client().await;
     create(&mut client, "synced", ControllerKind::Composite).await;
     for k in 1..=30 {
         let answer = client
@@ -215,7 +207,7 @@ async fn a_graceful_stop_commits_everything_and_sync_commit_answers_only_committ
     assert!(server.wait(Duration::from_secs(20)).success());
 
     let mut server = durable(&dir, &["--commit-interval", "10s"]);
-    let mut client = connect(&server).await;
+    let mut client = server.client().await;
     let info = session_info(&mut client, "synced").await;
     assert_eq!((info.last_sequence, info.step_count), (30, 30));
     // Without --sync-commit, a step is answered before it is committed;
@@ -231,11 +223,11 @@ async fn a_graceful_stop_commits_everything_and_sync_commit_answers_only_committ
     server.terminate();
     assert!(server.wait(Duration::from_secs(20)).success());
     let server = durable(&dir, &[]);
-    let mut client = connect(&server).await;
+    let mut client = server.client().await;
     assert_eq!(session_info(&mut client, "synced").await.last_sequence, 40);
     // In memory only, nothing claims to be durable.
     let memory = Served::start(&["--state-dir", ""]);
-    let mut client = connect(&memory).await;
+    let mut client = memory.client().await;
     create(&mut client, "m", ControllerKind::Cascade).await;
     let answer = client
         .step(step_request("m", 1))
@@ -287,7 +279,7 @@ fn damage_checkpoint(dir: &Scratch, id: &str, damage: impl FnOnce(&mut Vec<u8>))
 async fn an_unreadable_checkpoint_is_moved_aside_and_its_session_reported_failed() {
     let dir = Scratch::new("durable-damage");
     let mut server = durable(&dir, &[]);
-    let mut client = connect(&server).await;
+    let mut client = server.client().await;
     for id in ["damaged", "newer", "sound"] {
         create(&mut client, id, ControllerKind::Composite).await;
         for k in 1..=5 {
@@ -300,7 +292,7 @@ async fn an_unreadable_checkpoint_is_moved_aside_and_its_session_reported_failed
     damage_checkpoint(&dir, "newer", |b| b[8] = b[8].wrapping_add(1));
 
     let server = durable(&dir, &[]);
-    let mut client = connect(&server).await;
+    let mut client = server.client().await;
     for (id, why) in [("damaged", "checksum"), ("newer", "format version")] {
         let info = session_info(&mut client, id).await;
         assert_eq!(info.state(), proto::SessionState::Failed, "{id}");

@@ -9,7 +9,6 @@
 
 use crate::common;
 
-use std::process::Command;
 use std::time::{Duration, Instant};
 
 use common::redis::Redis;
@@ -31,12 +30,6 @@ fn replica(redis: &Redis, name: &str, extra: &[&str]) -> Served {
     let mut args = vec!["--state-url", &redis.url, "--replica-name", name];
     args.extend_from_slice(extra);
     Served::start(&args)
-}
-
-async fn connect(server: &Served) -> ControlServiceClient<Channel> {
-    ControlServiceClient::connect(format!("http://{}", server.addr))
-        .await
-        .expect("connect")
 }
 
 fn id(i: usize) -> String {
@@ -83,17 +76,6 @@ async fn claimed(client: &mut ControlServiceClient<Channel>, id: &str) -> proto:
     }
 }
 
-fn signal(server: &Served, which: &str) {
-    let pid = server.child.id().to_string();
-    assert!(
-        Command::new("kill")
-            .args([which, &pid])
-            .status()
-            .unwrap()
-            .success()
-    );
-}
-
 /// Redis, replicas a and b on it (with their extra arguments), and a twin
 /// server in memory; the sessions created on a and on the twin.
 struct Pair {
@@ -112,8 +94,8 @@ async fn pair(a_args: &[&str], b_args: &[&str]) -> Pair {
     let a = replica(&redis, "a", a_args);
     let b = replica(&redis, "b", b_args);
     let twin_server = Served::start(&[]);
-    let (mut ca, cb) = (connect(&a).await, connect(&b).await);
-    let mut twin = connect(&twin_server).await;
+    let (mut ca, cb) = (a.client().await, b.client().await);
+    let mut twin = twin_server.client().await;
     for (i, kind) in KINDS.into_iter().enumerate() {
         create(&mut ca, &id(i), kind).await;
         create(&mut twin, &id(i), kind).await;
@@ -156,7 +138,7 @@ async fn a_drained_replica_gives_its_sessions_to_another_which_steps_them_on_bit
 
     // A drain checkpoints everything and gives the leases back: b serves
     // the sessions at once, where a left them.
-    signal(&set.a, "-TERM");
+    set.a.terminate();
     assert!(set.a.wait(Duration::from_secs(30)).success());
     for i in 0..KINDS.len() {
         let info = session_info(&mut set.cb, &id(i)).await;
@@ -170,7 +152,8 @@ async fn a_drained_replica_gives_its_sessions_to_another_which_steps_them_on_bit
         .await
         .unwrap();
     let c = replica(&set.redis, "c", &[]);
-    let status = connect(&c)
+    let status = c
+        .client()
         .await
         .get_session(proto::GetSessionRequest { session_id: id(0) })
         .await
@@ -178,7 +161,7 @@ async fn a_drained_replica_gives_its_sessions_to_another_which_steps_them_on_bit
     assert_eq!(status.code(), Code::NotFound, "{status:?}");
     // b still holds the others (its lease runs out unused), then c has them.
     assert_eq!(
-        claimed(&mut connect(&c).await, &id(1)).await.last_sequence,
+        claimed(&mut c.client().await, &id(1)).await.last_sequence,
         80
     );
 }
@@ -219,12 +202,12 @@ async fn a_replica_paused_past_its_lease_does_not_serve_the_session_again() {
     step_like_twins(&mut set.ca, &mut set.twin, 1..=10).await;
     // Its steps are committed (5 ms), then it stops renewing: b takes over.
     tokio::time::sleep(Duration::from_millis(100)).await;
-    signal(&set.a, "-STOP");
+    set.a.signal("-STOP");
     for i in 0..KINDS.len() {
         assert_eq!(claimed(&mut set.cb, &id(i)).await.last_sequence, 10);
     }
     step_like_twins(&mut set.cb, &mut set.twin, 11..=20).await;
-    signal(&set.a, "-CONT");
+    set.a.signal("-CONT");
     // a's copy is stale: it claims again, finds b holding the session, and
     // refuses rather than stepping its old state.
     let mut request = step_request(&id(0), 21);

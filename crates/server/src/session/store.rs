@@ -301,7 +301,7 @@ impl SessionStore {
     /// (the shared store keeps the session: this is not a delete). Unless
     /// `lost` says another replica has it, a copy whose changes are not all
     /// committed is kept: a claim now would read the session without them.
-    fn drop_unheld(&self, id: &str, lost: bool) -> bool {
+    fn drop_unheld(&self, id: &str, lost: bool) {
         let removed = self.sessions.remove_if(id, |_, slot| {
             let mark = &lock(slot).mark;
             !mark.held() && (lost || !mark.lease().is_some_and(Lease::has_pending))
@@ -310,9 +310,7 @@ impl SessionStore {
             tracing::debug!(session_id = %key, "session released: its lease ran out or was taken");
             self.forget(&key);
             self.observer.removed(lock(&slot).kind(), Removal::Released);
-            return true;
         }
-        false
     }
 
     /// With a shared store, the lease a new session `key` is created under

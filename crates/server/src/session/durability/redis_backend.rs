@@ -224,6 +224,11 @@ impl RedisStore {
         result
     }
 
+    /// A claim's error: the store did not answer it.
+    fn unanswered(&self) -> impl Fn(redis::RedisError) -> BackendError + '_ {
+        move |e| BackendError::Open(format!("the state store {}: {e}", self.url))
+    }
+
     fn next_token(&self) -> Arc<str> {
         let n = self.claims.fetch_add(1, Ordering::Relaxed);
         format!("{}{n}", self.prefix).into()
@@ -255,7 +260,6 @@ impl RedisStore {
         let mut pipe = redis::pipe();
         for lease in &due {
             let keys = keys(lease.id());
-            let keys: Vec<&str> = keys.iter().map(String::as_str).collect();
             invoke(&mut pipe, &self.scripts.renew, &keys, |cmd| {
                 cmd.arg(lease.token()).arg(ttl).arg(self.expiry);
             });
@@ -286,7 +290,12 @@ fn ms(d: Duration) -> u64 {
 }
 
 /// Adds EVALSHA of `script` over `keys` to `pipe`; `args` appends ARGV.
-fn invoke(pipe: &mut Pipeline, script: &Script, keys: &[&str], args: impl FnOnce(&mut redis::Cmd)) {
+fn invoke(
+    pipe: &mut Pipeline,
+    script: &Script,
+    keys: &[String],
+    args: impl FnOnce(&mut redis::Cmd),
+) {
     let mut cmd = redis::cmd("EVALSHA");
     cmd.arg(script.get_hash()).arg(keys.len()).arg(keys);
     args(&mut cmd);
@@ -397,7 +406,6 @@ impl Backend for RedisStore {
         pipe.atomic();
         for (lease, writes) in &groups {
             let keys = keys(lease.id());
-            let keys: Vec<&str> = keys.iter().map(String::as_str).collect();
             for write in writes {
                 invoke(&mut pipe, &self.scripts.write, &keys, |cmd| {
                     cmd.arg(lease.token()).arg(self.expiry);
@@ -455,8 +463,10 @@ fn bytes(value: Value) -> Option<Vec<u8>> {
     }
 }
 
-fn unexpected(what: &Value) -> BackendError {
-    BackendError::Open(format!("the state store answered a claim with {what:?}"))
+fn unexpected_claim(id: &str) -> BackendError {
+    BackendError::Open(format!(
+        "the state store answered a claim of {id:?} with something unexpected"
+    ))
 }
 
 impl Shared for RedisStore {
@@ -475,9 +485,9 @@ impl Shared for RedisStore {
                     .arg(self.expiry)
                     .invoke(c)
             })
-            .map_err(|e| BackendError::Open(format!("the state store {}: {e}", self.url)))?;
+            .map_err(self.unanswered())?;
         let Value::Array(parts) = answer else {
-            return Err(unexpected(&answer));
+            return Err(unexpected_claim(id));
         };
         let mut parts = parts.into_iter();
         let lease = || {
@@ -526,9 +536,7 @@ impl Shared for RedisStore {
                     },
                 ))
             }
-            _ => Err(BackendError::Open(format!(
-                "the state store answered a claim of {id:?} with something unexpected"
-            ))),
+            _ => Err(unexpected_claim(id)),
         }
     }
 
@@ -544,7 +552,7 @@ impl Shared for RedisStore {
                     .arg(ms(self.ttl))
                     .invoke(c)
             })
-            .map_err(|e| BackendError::Open(format!("the state store {}: {e}", self.url)))?;
+            .map_err(self.unanswered())?;
         if taken == 1 {
             lease.renewed(sent, self.ttl);
         } else {
@@ -559,10 +567,14 @@ impl Shared for RedisStore {
         }
         let mut pipe = redis::pipe();
         for lease in leases {
-            let [lease_key, ..] = keys(lease.id());
-            invoke(&mut pipe, &self.scripts.release, &[&lease_key], |cmd| {
-                cmd.arg(lease.token());
-            });
+            invoke(
+                &mut pipe,
+                &self.scripts.release,
+                &keys(lease.id())[..1],
+                |cmd| {
+                    cmd.arg(lease.token());
+                },
+            );
             lease.lose();
         }
         if let Err(err) = self.with_connection(|c| pipe.query::<()>(c)) {
