@@ -560,17 +560,33 @@ impl SessionStore {
         f: impl FnOnce(&mut Slot) -> T,
     ) -> Result<T> {
         require_id("session_id", id)?;
-        self.bring(id)?;
-        match self.sessions.get(id) {
-            Some(entry) => {
-                let mut session = lock(entry.value());
-                caller.check(access, session.owner(), id)?;
-                if let Some(lease) = session.mark.lease() {
-                    lease.touch();
+        // One lookup for a session here and fresh (every step in the steady
+        // state); `bring` only when it is not (a shared store's claim or
+        // lease renewal), then once more.
+        let mut brought = false;
+        loop {
+            match self.sessions.get(id) {
+                Some(entry) => {
+                    let mut session = lock(entry.value());
+                    if !brought && !session.mark.fresh() {
+                        drop(session);
+                        drop(entry);
+                        self.bring(id)?;
+                        brought = true;
+                        continue;
+                    }
+                    caller.check(access, session.owner(), id)?;
+                    if let Some(lease) = session.mark.lease() {
+                        lease.touch();
+                    }
+                    return Ok(f(&mut session));
                 }
-                Ok(f(&mut session))
+                None if !brought && self.shared.is_some() => {
+                    self.bring(id)?;
+                    brought = true;
+                }
+                None => return Err(Error::SessionNotFound(id.to_owned())),
             }
-            None => Err(Error::SessionNotFound(id.to_owned())),
         }
     }
 
