@@ -35,9 +35,24 @@ fn writes_trace_summary_and_plots_for_every_controller() {
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let stdout = String::from_utf8_lossy(&o.stdout);
-    for name in ["composite", "backstepping", "cascade"] {
+    for name in ["composite", "backstepping", "cascade", "indi"] {
         assert!(stdout.contains(name), "table lacks {name}:\n{stdout}");
         assert!(out.join(format!("estimates_{name}.svg")).exists());
+    }
+    // The comparison apart: roll/pitch, yaw and sideslip, without the
+    // scenario's drift beside with it, one row per controller.
+    assert!(stdout.contains("no sensor drift"), "{stdout}");
+    let fair: Vec<&str> = stdout
+        .lines()
+        .skip_while(|l| !l.starts_with("controller     roll/pitch"))
+        .skip(1)
+        .take_while(|l| !l.is_empty())
+        .collect();
+    assert_eq!(fair.len(), 4, "{stdout}");
+    for row in &fair {
+        let cells: Vec<&str> = row.split_whitespace().collect();
+        assert_eq!(cells.len(), 8, "{row}");
+        assert_eq!(cells[4], "|", "{row}");
     }
     // The auxiliary system carries the output filter's lag as well as the
     // saturation, so its figure is drawn even when no surface saturates.
@@ -83,6 +98,16 @@ fn writes_trace_summary_and_plots_for_every_controller() {
         assert!(!composite[field].is_null(), "summary lacks {field}");
     }
     assert!(composite["max_abs_tracking_error_deg_after_5s"]["roll"].is_number());
+    assert!(composite["rms_sideslip_deg_after_5s"].as_f64().unwrap() >= 0.0);
+    // The clean twin is the same run without the drift: its fault estimate
+    // has no drift to find, so the two summaries differ there.
+    let clean = &composite["clean"];
+    assert!(clean["rms_tracking_error_deg_after_5s"]["pitch"].is_number());
+    assert_ne!(
+        clean["rms_tracking_error_deg_after_5s"],
+        composite["rms_tracking_error_deg_after_5s"]
+    );
+    assert!(header.contains(&"sideslip"));
     assert_eq!(summary["scenario"]["duration"], 6.0);
 }
 

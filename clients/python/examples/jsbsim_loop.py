@@ -335,7 +335,7 @@ class JSBSimAircraft:
         f = self.fdm
         return cl.Truth(self._attitude(),
                         np.array([f["velocities/p-rad_sec"], f["velocities/q-rad_sec"], f["velocities/r-rad_sec"]]),
-                        f["velocities/vt-fps"] * FT)
+                        f["velocities/vt-fps"] * FT, f["aero/beta-rad"])
 
     def advance(self, command: np.ndarray, dt: float, t: float) -> None:
         sc = self.scenario

@@ -8,6 +8,12 @@ attitude-sensor drift and clipping), and says which models it left out and why.
     make sweep          # all of them: the table of docs/closed_loops.md
     python clients/python/examples/jsbsim_sweep.py --json sweep.json --markdown sweep.md
     python clients/python/examples/jsbsim_sweep.py --aircraft c172x DHC6 MuJoCo-aerosonde
+    python clients/python/examples/jsbsim_sweep.py --all-kinds --markdown-kinds kinds.md
+
+`--all-kinds` flies every controller kind (INDI only with the gyro), each
+with the drift and without it, and `--markdown-kinds` writes their
+roll/pitch, yaw and sideslip apart: the four-controller tables of
+docs/closed_loops.md.
 
 Nothing is hard-coded about which model is an aeroplane: each one is loaded,
 and it is left out at the first step it fails (it has no wing, no aileron,
@@ -100,9 +106,11 @@ def _mujoco_template(duration: float):
     return scenario, mujoco_loop.Template(args, scenario)
 
 
-def fly_model(task: tuple[str, str, float]) -> dict:
-    """Trims, probes and flies one model; the result or the reason it is left out."""
-    name, address, duration = task
+def fly_model(task: tuple[str, str, float, bool]) -> dict:
+    """Trims, probes and flies one model; the result or the reason it is left
+    out. With `all_kinds`, every kind the gyro mode allows, each also without
+    the drift (its metrics under "clean")."""
+    name, address, duration, all_kinds = task
     from skyhold import Client
 
     out: dict = {"aircraft": name}
@@ -132,9 +140,14 @@ def fly_model(task: tuple[str, str, float]) -> dict:
     with Client(address, timeout=30.0) as client:
         for gyro in (True, False):
             sc = scenario if gyro else dataclasses.replace(scenario, gyro=False)
-            for kind in KINDS if gyro else KINDS_NO_GYRO:
+            kinds = cl.compared_kinds(sc) if all_kinds else KINDS if gyro else KINDS_NO_GYRO
+            for kind in kinds:
                 trace = cl.fly(client, kind, template, sc)
-                results[f"{kind}{'' if gyro else '_no_gyro'}"] = cl.metrics(trace, sc)
+                key = f"{kind}{'' if gyro else '_no_gyro'}"
+                results[key] = cl.metrics(trace, sc)
+                if all_kinds:
+                    clean = dataclasses.replace(sc, fault_deg=None)
+                    results[key]["clean"] = cl.metrics(cl.fly(client, kind, template, clean), clean)
     out["controllers"] = results
     out["seconds"] = time.perf_counter() - started
     if _same_flight(results["composite"], results["cascade"]):
@@ -168,8 +181,8 @@ def verdict(result: dict, gyro: bool) -> str:
     return "; ".join(problems)
 
 
-def sweep(names: list[str], address: str, duration: float, workers: int) -> list[dict]:
-    tasks = [(n, address, duration) for n in names]
+def sweep(names: list[str], address: str, duration: float, workers: int, all_kinds: bool = False) -> list[dict]:
+    tasks = [(n, address, duration, all_kinds) for n in names]
     if workers <= 1:
         return [fly_model(t) for t in tasks]
     with multiprocessing.get_context("spawn").Pool(workers) as pool:
@@ -218,6 +231,32 @@ def markdown(results: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _apart(m: dict) -> str:
+    if m["lost_control"]:
+        return "lost | | |"
+    r = m["rms_tracking_error_deg"]
+    return f"{r['roll']:.2f} / {r['pitch']:.2f} | {r['yaw']:.2f} | {m['rms_sideslip_deg']:.2f} |"
+
+
+def markdown_kinds(results: list[dict]) -> str:
+    """Every kind's roll/pitch, yaw and sideslip RMS (deg) without the
+    drift and with it, and its worst surface's reversals per second (with
+    the drift), per model and gyro mode."""
+    head = ("aircraft", "gyro", "controller", "clean roll / pitch", "yaw", "beta", "drift roll / pitch", "yaw",
+            "beta", "rev/s")
+    lines = ["| " + " | ".join(head) + " |", "|---|---|---|---:|---:|---:|---:|---:|---:|---:|"]
+    for r in results:
+        if "excluded" in r:
+            continue
+        for key, m in r["controllers"].items():
+            if "clean" not in m:
+                continue
+            kind, gyro = (key[: -len("_no_gyro")], "no") if key.endswith("_no_gyro") else (key, "yes")
+            rev = max(m["command_reversals_per_s"].values())
+            lines.append(f"| {r['aircraft']} | {gyro} | {kind} | {_apart(m['clean'])} {_apart(m)} {rev:.1f} |")
+    return "\n".join(lines) + "\n"
+
+
 def main(argv: list[str] | None = None) -> list[dict]:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--aircraft", nargs="*", default=None,
@@ -227,14 +266,23 @@ def main(argv: list[str] | None = None) -> list[dict]:
     p.add_argument("--address", default=None, help="a running skyhold server (default: start one)")
     p.add_argument("--json", default=None, metavar="FILE", help="write every result as JSON")
     p.add_argument("--markdown", default=None, metavar="FILE", help="write the table as Markdown")
+    p.add_argument("--all-kinds", action="store_true",
+                   help="fly every controller kind (INDI only with the gyro), each with and without the drift")
+    p.add_argument("--markdown-kinds", default=None, metavar="FILE",
+                   help="with --all-kinds: write the per-kind table (roll/pitch, yaw, sideslip; clean, drift)")
     args = p.parse_args(argv)
+    if args.markdown_kinds and not args.all_kinds:
+        p.error("--markdown-kinds needs --all-kinds")
     names = args.aircraft or [*candidates(), MUJOCO]
     with cl.server_address(args.address) as address:
-        results = sweep(names, address, args.duration, args.workers)
+        results = sweep(names, address, args.duration, args.workers, args.all_kinds)
     print(table(results))
     if args.markdown:
         with open(args.markdown, "w") as f:
             f.write(markdown(results))
+    if args.markdown_kinds:
+        with open(args.markdown_kinds, "w") as f:
+            f.write(markdown_kinds(results))
     if args.json:
         with open(args.json, "w") as f:
             json.dump(results, f, indent=2, default=lambda x: None if isinstance(x, float) and math.isnan(x) else x)

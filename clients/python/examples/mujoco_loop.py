@@ -285,6 +285,7 @@ class MuJoCoUAV:
         return sc.gust * ramp * np.array([0.0, 1.0, 1.0]) / math.sqrt(2.0)
 
     def _apply_forces(self, wind_body: np.ndarray) -> None:
+        self.wind_body = wind_body  # the air's motion the truth's sideslip is relative to
         d = self.data
         rot = self._body_to_world()
         v_body = rot.T @ d.qvel[0:3] - wind_body
@@ -296,7 +297,13 @@ class MuJoCoUAV:
     def truth(self) -> cl.Truth:
         d = self.data
         v_body = self._body_to_world().T @ d.qvel[0:3]
-        return cl.Truth(euler_from_quat(d.qpos[3:7]), d.qvel[3:6].copy(), float(np.linalg.norm(v_body)))
+        speed = float(np.linalg.norm(v_body))
+        # The aerodynamic sideslip, as JSBSim's aero/beta-rad: the body's
+        # velocity relative to the air (the gust and turbulence included).
+        air = v_body - getattr(self, "wind_body", np.zeros(3))
+        air_speed = float(np.linalg.norm(air))
+        sideslip = float(np.arcsin(np.clip(air[1] / air_speed, -1.0, 1.0))) if air_speed > 0 else 0.0
+        return cl.Truth(euler_from_quat(d.qpos[3:7]), d.qvel[3:6].copy(), speed, sideslip)
 
     def advance(self, command: np.ndarray, dt: float, t: float) -> None:
         target = self._servo_target(self.surfaces.to_norm(command))

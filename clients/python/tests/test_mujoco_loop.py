@@ -100,3 +100,26 @@ def test_composite_is_no_worse_than_the_cascade(runs):
 def test_composite_does_not_chatter(runs):
     m = runs["composite"][1]
     assert not m["chattering"], f"composite reverses {m['command_reversals_per_s']} per s"
+
+
+def test_the_comparison_flies_every_kind_with_and_without_the_drift(client, capsys):
+    """`--compare --fault`: all four kinds (INDI with the gyro), each also
+    without the drift, and the report with roll/pitch, yaw and sideslip
+    apart; without the gyro INDI is left out."""
+    args = mujoco_loop.parser().parse_args(["--duration", "8", "--roll-step", "10", "--fault", "--compare",
+                                            "--address", client.address])
+    results = cl.run(args, mujoco_loop.Template(args, cl.scenario_from_args(args)), "test")
+    assert list(results) == list(cl.KINDS)
+    out = capsys.readouterr().out
+    assert "no sensor drift" in out and "beta" in out
+    for kind, m in results.items():
+        assert not m["lost_control"] and not m["clean"]["lost_control"], kind
+        assert np.isfinite(m["rms_sideslip_deg"]) and np.isfinite(m["clean"]["rms_sideslip_deg"])
+    # The clean twin is the same run without the drift, whose ramp (centred
+    # at 10 s) is 0.25 deg of roll by 8 s: the cascade follows the sensor,
+    # so its roll error differs measurably between the two.
+    drift = results["cascade"]["rms_tracking_error_deg"]["roll"]
+    clean = results["cascade"]["clean"]["rms_tracking_error_deg"]["roll"]
+    assert abs(drift - clean) > 1e-3, (drift, clean)
+    no_gyro = cl.scenario_from_args(mujoco_loop.parser().parse_args(["--no-gyro"]))
+    assert "indi" not in cl.compared_kinds(no_gyro)

@@ -515,7 +515,7 @@ pub struct CascadeConfig {
     /// Nominal control period, s.
     #[serde(default = "default_control_period")]
     pub control_period: f64,
-    /// What the heading hold (`yaw_time_constant > 0`) tracks; the turn
+    /// What the heading loop (`heading_time_constant > 0`) tracks; the turn
     /// coordination itself always follows the measured bank.
     #[serde(default)]
     pub yaw_mode: YawMode,
@@ -535,11 +535,47 @@ pub struct CascadeConfig {
     /// rudder -> r); maps PX4's torque convention onto the airframe's surfaces.
     #[serde(default = "unit_signs")]
     pub control_signs: Axes,
-    /// Heading-hold time constant, s: when positive, `wrap(psi_d - psi) / T`
-    /// is added to the turn-coordination yaw rate. 0 (the default) is PX4's
-    /// behaviour, which coordinates turns but holds no heading.
+    /// The heading-to-bank loop PX4's navigation controller closes around
+    /// the attitude loop, s: in the coordinated yaw mode the roll set-point
+    /// gains `atan(V sin(wrap(psi_d - psi)) / (g T))` (PX4's lateral
+    /// acceleration `K V sin(e)`, `K = 1/T = 4 pi zeta / NPFG_PERIOD`). 0: no
+    /// heading loop (the attitude controller alone, as stored sessions
+    /// from before this field flew).
     #[serde(default)]
-    pub yaw_time_constant: f64,
+    pub heading_time_constant: f64,
+    /// FW_R_LIM: the roll set-point's bound once the heading loop's bank is
+    /// added, rad.
+    #[serde(default = "unlimited_bank")]
+    pub max_bank: f64,
+    /// FW_AIRSPD_STALL and FW_AIRSPD_MAX as fractions of the trim airspeed:
+    /// the band the airspeed is held to before it scales the rate loop and
+    /// the turn coordination. Fractions, so that a trim airspeed told for
+    /// another airframe carries its band along.
+    #[serde(default = "unbounded_low")]
+    pub min_airspeed_ratio: f64,
+    #[serde(default = "unbounded_high")]
+    pub max_airspeed_ratio: f64,
+}
+
+/// FW_R_LIM's default, 50 deg.
+pub const DEFAULT_MAX_BANK: f64 = 50.0 * std::f64::consts::PI / 180.0;
+/// PX4's default stall and maximum airspeeds over its trim airspeed
+/// (7 and 20 over 15 m/s).
+pub const MIN_AIRSPEED_RATIO: f64 = 7.0 / 15.0;
+pub const MAX_AIRSPEED_RATIO: f64 = 20.0 / 15.0;
+
+// Sessions stored before these fields existed fly as they did: a roll
+// set-point bounded only by the validation's pi/2, no airspeed band.
+fn unlimited_bank() -> f64 {
+    89.9_f64.to_radians()
+}
+
+fn unbounded_low() -> f64 {
+    f64::MIN_POSITIVE
+}
+
+fn unbounded_high() -> f64 {
+    f64::MAX
 }
 
 fn unit_signs() -> Axes {

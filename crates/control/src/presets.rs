@@ -240,6 +240,15 @@ pub fn backstepping_default() -> BacksteppingConfig {
     }
 }
 
+/// The cascade's heading loop, s. PX4's heading controller gain with its
+/// defaults (`4 pi NPFG_DAMPING / NPFG_PERIOD`, 0.88 1/s, 1.14 s) puts the
+/// heading loop at a third of the roll loop's `1 / FW_R_TC`; with PX4's
+/// small-aircraft rate gains on a larger airframe the roll loop is slower
+/// than that, and the two loops swing together (measured: the JSBSim c172x,
+/// t6texan2 and Concorde in moderate turbulence lost at 1.14 s, flew at
+/// 2.5 s). 2.5 s keeps the heading loop a factor six below the roll loop.
+pub const HEADING_TIME_CONSTANT: f64 = 2.5;
+
 /// PX4's fixed-wing defaults (FW_R_TC, FW_P_TC, FW_*R_MAX, FW_RR_*, FW_PR_*, FW_YR_*).
 pub fn cascade_default() -> CascadeConfig {
     CascadeConfig {
@@ -272,7 +281,10 @@ pub fn cascade_default() -> CascadeConfig {
         derivative_filter_bandwidth: 30.0,
         // Aerosonde: aileron rolls right, elevator pitches down, rudder yaws left.
         control_signs: Axes::new(1.0, -1.0, -1.0),
-        yaw_time_constant: 0.0,
+        heading_time_constant: HEADING_TIME_CONSTANT,
+        max_bank: DEFAULT_MAX_BANK,
+        min_airspeed_ratio: MIN_AIRSPEED_RATIO,
+        max_airspeed_ratio: MAX_AIRSPEED_RATIO,
     }
 }
 

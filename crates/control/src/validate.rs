@@ -222,7 +222,29 @@ fn cascade(c: &mut Checker, cfg: &CascadeConfig) {
             c.fail(path, format!("must be 1 or -1, got {v}"));
         }
     });
-    c.non_negative("yaw_time_constant", cfg.yaw_time_constant);
+    c.non_negative("heading_time_constant", cfg.heading_time_constant);
+    if !(cfg.max_bank > 0.0 && cfg.max_bank < std::f64::consts::FRAC_PI_2) {
+        c.fail(
+            "max_bank",
+            format!("must be in (0, pi/2) rad, got {}", cfg.max_bank),
+        );
+    }
+    // The trim airspeed lies inside its own band.
+    if !(cfg.min_airspeed_ratio > 0.0 && cfg.min_airspeed_ratio <= 1.0) {
+        c.fail(
+            "min_airspeed_ratio",
+            format!("must be in (0, 1], got {}", cfg.min_airspeed_ratio),
+        );
+    }
+    if !(cfg.max_airspeed_ratio >= 1.0 && cfg.max_airspeed_ratio.is_finite()) {
+        c.fail(
+            "max_airspeed_ratio",
+            format!(
+                "must be finite and at least 1, got {}",
+                cfg.max_airspeed_ratio
+            ),
+        );
+    }
 }
 
 fn indi(c: &mut Checker, cfg: &IndiConfig) {

@@ -3,6 +3,9 @@
 //! - `max_abs_tracking_error_deg_after_5s` (and `_after_10s`),
 //!   `rms_tracking_error_deg` (whole run) and `rms_tracking_error_deg_after_5s`:
 //!   true attitude against the reference, yaw wrapped.
+//! - `rms_sideslip_deg_after_5s`: the true sideslip's RMS over t >= 5 s,
+//!   how well the turns are coordinated (the roll and pitch errors grade
+//!   the attitude loop, the yaw error the heading, this the rudder's job).
 //! - `max_tracking_error_minus_drift_deg_after_5s`: max over t >= 5 s of
 //!   |tracking error| - |sensor drift|, the offset a controller keeps beyond
 //!   the drift (what bounds the no-gyro case, where the drift is unobservable).
@@ -84,6 +87,7 @@ pub struct Summary {
     pub max_abs_tracking_error_deg_after_10s: Axes,
     pub rms_tracking_error_deg: Axes,
     pub rms_tracking_error_deg_after_5s: Axes,
+    pub rms_sideslip_deg_after_5s: f64,
     pub max_tracking_error_minus_drift_deg_after_5s: Axes,
     pub observer_error_deg_at_2s: Axes,
     pub fault_estimate_error_deg_max_after_10s: Axes,
@@ -158,6 +162,20 @@ fn rms_after(samples: &[Sample], from: f64) -> Axes {
     Axes::from(r)
 }
 
+fn rms_sideslip_after(samples: &[Sample], from: f64) -> f64 {
+    let window: Vec<f64> = samples
+        .iter()
+        .filter(|s| s.t >= from - 1e-9)
+        .map(|s| s.sideslip)
+        .collect();
+    if window.is_empty() {
+        return f64::NAN;
+    }
+    (window.iter().map(|b| b * b).sum::<f64>() / window.len() as f64)
+        .sqrt()
+        .to_degrees()
+}
+
 pub fn summarize(
     scenario: &Scenario,
     trace: &Trace,
@@ -223,6 +241,7 @@ pub fn summarize(
         }),
         rms_tracking_error_deg: rms_after(s, f64::NEG_INFINITY),
         rms_tracking_error_deg_after_5s: rms_after(s, 5.0),
+        rms_sideslip_deg_after_5s: rms_sideslip_after(s, 5.0),
         max_tracking_error_minus_drift_deg_after_5s: max_after(s, 5.0, |x, i| {
             (x.tracking_error[i].abs() - x.fault[i].abs()).to_degrees()
         }),
@@ -413,6 +432,17 @@ impl Summary {
             rms_tracking_error_deg_after_5s: worst_axes(&items, |s| {
                 s.rms_tracking_error_deg_after_5s
             }),
+            // NaN (a run that ended before 5 s) stays NaN, as in worst_axes.
+            rms_sideslip_deg_after_5s: runs.iter().map(|s| s.rms_sideslip_deg_after_5s).fold(
+                f64::NEG_INFINITY,
+                |m, x| {
+                    if m.is_nan() || x.is_nan() {
+                        f64::NAN
+                    } else {
+                        m.max(x)
+                    }
+                },
+            ),
             max_tracking_error_minus_drift_deg_after_5s: worst_axes(&items, |s| {
                 s.max_tracking_error_minus_drift_deg_after_5s
             }),

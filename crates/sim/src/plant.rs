@@ -64,6 +64,12 @@ impl Plant {
         }
     }
 
+    /// The true sideslip at `state`, rad: the nose's angle off the path
+    /// (`flow_angles`), positive with the wind from the right.
+    pub fn sideslip(&self, state: &State) -> f64 {
+        flow_angles(&self.airframe, &state.attitude, self.course).beta
+    }
+
     /// The course of the flight path now, rad.
     pub fn course(&self) -> f64 {
         self.course

@@ -86,6 +86,11 @@ pub fn configure_for(
         ControllerConfig::Cascade(c) => {
             c.control_period = period;
             c.yaw_mode = scenario.yaw_mode;
+            // The heading loop is PX4's navigation controller's: flown when
+            // the run commands a heading, left out when it commands none.
+            if scenario.reference.target.z == 0.0 {
+                c.heading_time_constant = 0.0;
+            }
         }
         ControllerConfig::Indi(c) => {
             c.control_period = period;
@@ -253,6 +258,7 @@ impl<'a> Flight<'a> {
             lumped_disturbance: acceleration - output.estimates.effectiveness * output.command,
             applied,
             tracking_error,
+            sideslip: self.plant.sideslip(&state),
             output,
             step_time_ns,
         });

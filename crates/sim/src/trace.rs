@@ -36,6 +36,8 @@ pub struct Sample {
     pub applied: Vector3<f64>,
     /// True tracking error wrap(x1 - x1_d).
     pub tracking_error: Vector3<f64>,
+    /// True sideslip, rad.
+    pub sideslip: f64,
     /// The controller's answer, estimates included.
     pub output: StepOutput,
     /// Wall time of the controller step, ns (not deterministic).
@@ -102,8 +104,8 @@ fn axis_names(name: &str) -> [&'static str; 3] {
 }
 
 /// The CSV header: `controller,seed,t`, the columns of `COLUMNS`, the nine
-/// entries of G_hat (`g_hat_<row>_<surface>`), `fault_observable` and
-/// `step_time_ns`.
+/// entries of G_hat (`g_hat_<row>_<surface>`), `sideslip`, `fault_observable`
+/// and `step_time_ns`.
 pub fn csv_header() -> String {
     let mut h = String::from("controller,seed,t");
     for (name, _) in COLUMNS {
@@ -116,7 +118,7 @@ pub fn csv_header() -> String {
             h.push_str(&format!(",g_hat_{row}_{surface}"));
         }
     }
-    h.push_str(",fault_observable,step_time_ns");
+    h.push_str(",sideslip,fault_observable,step_time_ns");
     h
 }
 
@@ -142,7 +144,11 @@ pub fn write_csv(traces: &[&Trace], mut w: impl Write) -> io::Result<()> {
                     write!(w, ",{}", g[(i, j)])?;
                 }
             }
-            writeln!(w, ",{},{}", s.output.fault_observable as u8, s.step_time_ns)?;
+            writeln!(
+                w,
+                ",{},{},{}",
+                s.sideslip, s.output.fault_observable as u8, s.step_time_ns
+            )?;
         }
     }
     w.flush()

@@ -4,6 +4,10 @@
 //! and SVG plots (see `sim::plots`). With `--seeds N` every controller flies
 //! N noise seeds (`--seed`, `--seed + 1`, ...); the table and the top-level
 //! summary are the worst case over them, the trace and plots are of the first seed.
+//! When the scenario has its sensor drift, every controller also flies the
+//! same seeds without it (`clean` in the summary), and a second table puts
+//! roll/pitch, yaw and sideslip of both side by side: control quality and
+//! fault handling apart.
 
 use std::fs;
 use std::io::{BufWriter, IsTerminal};
@@ -12,12 +16,13 @@ use std::path::{Path, PathBuf};
 use indicatif::{ProgressBar, ProgressStyle};
 use serde_json::json;
 
-use skyhold_control::{Axes, ControllerConfig, ControllerKind, YawMode, preset};
-use skyhold_sim::{self as sim, Airframe, AirframeFile, Scenario, Summary, SurfaceValues};
+use skyhold_control::{ControllerConfig, ControllerKind, YawMode, preset};
+use skyhold_sim::{self as sim, Airframe, AirframeFile, Scenario, Summary};
 
 use super::CliResult;
 
 mod plots;
+mod table;
 
 /// `--controller`: one kind by name, or `all` of them.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -188,9 +193,16 @@ pub fn run(args: SimulateArgs) -> CliResult {
         .map(|&k| config_for(k, &args.preset, &scenario, &model))
         .collect::<skyhold_control::Result<Vec<_>>>()?;
     let seeds: Vec<u64> = (0..args.seeds).map(|i| args.seed.wrapping_add(i)).collect();
+    // The same run without the drift, when it has one.
+    let clean = scenario.fault.enabled.then(|| {
+        let mut clean = scenario.clone();
+        clean.fault.enabled = false;
+        clean
+    });
+    let runs_per_config = seeds.len() * if clean.is_some() { 2 } else { 1 };
 
     let bar = if std::io::stdout().is_terminal() {
-        ProgressBar::new((configs.len() * seeds.len()) as u64)
+        ProgressBar::new((configs.len() * runs_per_config) as u64)
     } else {
         ProgressBar::hidden()
     };
@@ -199,6 +211,7 @@ pub fn run(args: SimulateArgs) -> CliResult {
     );
     let mut traces = Vec::new();
     let mut per_controller: Vec<(String, Vec<Summary>)> = Vec::new();
+    let mut clean_worst: Vec<Option<Summary>> = Vec::new();
     for config in &configs {
         let label = config.kind().name();
         bar.set_message(label);
@@ -212,6 +225,15 @@ pub fn run(args: SimulateArgs) -> CliResult {
             bar.inc(1);
         }
         per_controller.push((label.to_string(), summaries));
+        let mut clean_runs = Vec::new();
+        if let Some(clean) = &clean {
+            bar.set_message(format!("{label}, no drift"));
+            for &seed in &seeds {
+                clean_runs.push(sim::run(clean, config, &airframe, seed)?.summary);
+                bar.inc(1);
+            }
+        }
+        clean_worst.push(Summary::worst(&clean_runs));
     }
     bar.finish_and_clear();
 
@@ -225,10 +247,17 @@ pub fn run(args: SimulateArgs) -> CliResult {
         .filter_map(|(_, runs)| Summary::worst(runs))
         .collect();
     let mut controllers = serde_json::Map::new();
-    for ((label, runs), (w, config)) in per_controller.iter().zip(worst.iter().zip(&configs)) {
+    for (((label, runs), (w, config)), clean) in per_controller
+        .iter()
+        .zip(worst.iter().zip(&configs))
+        .zip(&clean_worst)
+    {
         let mut entry = serde_json::to_value(w)?;
         entry["per_seed"] = serde_json::to_value(runs)?;
         entry["config"] = serde_json::to_value(config)?;
+        if let Some(clean) = clean {
+            entry["clean"] = serde_json::to_value(clean)?;
+        }
         controllers.insert(label.clone(), entry);
     }
     let summary = json!({
@@ -256,7 +285,9 @@ pub fn run(args: SimulateArgs) -> CliResult {
         notes.extend(figures.notes);
     }
 
-    print_table(&scenario, &airframe, &model, &seeds, &worst);
+    table::print_table(&scenario, &airframe, &model, &seeds, &worst);
+    println!();
+    table::print_fair_table(&worst, &clean_worst);
     println!();
     for path in written {
         println!("wrote {}", path.display());
@@ -270,163 +301,4 @@ pub fn run(args: SimulateArgs) -> CliResult {
 /// A file error that names the file.
 fn at(path: &Path, err: impl std::fmt::Display) -> String {
     format!("{}: {err}", path.display())
-}
-
-fn triple(a: &Axes) -> String {
-    let f = |x: f64| {
-        if x.is_nan() {
-            "-".to_string()
-        } else {
-            format!("{x:.2}")
-        }
-    };
-    format!("{}/{}/{}", f(a.roll), f(a.pitch), f(a.yaw))
-}
-
-fn settle(s: &Summary) -> String {
-    if !s.disturbance_estimated {
-        return "-".into();
-    }
-    s.disturbance_settle_s
-        .iter()
-        .map(|e| e.worst().map_or("never".to_string(), |t| format!("{t:.2}")))
-        .collect::<Vec<_>>()
-        .join("/")
-}
-
-fn surfaces(v: &SurfaceValues, digits: usize) -> String {
-    format!(
-        "{:.*}/{:.*}/{:.*}",
-        digits, v.aileron, digits, v.elevator, digits, v.rudder
-    )
-}
-
-fn print_table(
-    scenario: &Scenario,
-    airframe: &Airframe,
-    model: &Airframe,
-    seeds: &[u64],
-    rows: &[Summary],
-) {
-    let seeds_text = match seeds {
-        [one] => format!("seed {one}"),
-        many => format!(
-            "worst of {} seeds {}..={}",
-            many.len(),
-            many[0],
-            many[many.len() - 1]
-        ),
-    };
-    let told = if model == airframe {
-        String::new()
-    } else {
-        format!(" (controllers told {})", model.name)
-    };
-    let yaw = scenario.yaw_mode;
-    println!(
-        "scenario {} on {}{told} ({} s, yaw {yaw}, gyro {}, fault {}, clip {}, gust {}, noise {}), {seeds_text}",
-        scenario.name,
-        airframe.name,
-        scenario.duration,
-        on(scenario.gyro),
-        on(scenario.fault.enabled),
-        on(scenario.clipping),
-        on(scenario.gust.enabled),
-        on(scenario.noise.enabled)
-    );
-    println!(
-        "errors in deg as roll/pitch/yaw; d2 settle: s after each gust edge (worst axis, - = no estimate);"
-    );
-    println!(
-        "sat% of steps saturated; within: surfaces within limits; f.obs: fault observable; lost: lost control;"
-    );
-    println!(
-        "rev/s: command reversals per second, aileron/elevator/rudder; |du/dt| deg/s; chat: more than 5 reversals/s"
-    );
-    println!();
-    println!(
-        "{:<13} {:>17} {:>17} {:>17} {:>17} {:>11} {:>6} {:>7} {:>5} {:>5} {:>15} {:>15} {:>5}",
-        "controller",
-        "max err t>=5s",
-        "rms err",
-        "observer @2s",
-        "fault err t>=10",
-        "d2 settle",
-        "sat%",
-        "within",
-        "f.obs",
-        "lost",
-        "rev/s",
-        "|du/dt|",
-        "chat"
-    );
-    for s in rows {
-        println!(
-            "{:<13} {:>17} {:>17} {:>17} {:>17} {:>11} {:>6.1} {:>7} {:>5} {:>5} {:>15} {:>15} {:>5}",
-            s.controller,
-            triple(&s.max_abs_tracking_error_deg_after_5s),
-            triple(&s.rms_tracking_error_deg),
-            triple(&s.observer_error_deg_at_2s),
-            triple(&s.fault_estimate_error_deg_max_after_10s),
-            settle(s),
-            100.0 * s.saturated_fraction,
-            yes(s.surfaces_within_limits),
-            yes(s.fault_observable),
-            yes(s.lost_control),
-            surfaces(&s.command_reversals_per_s, 1),
-            surfaces(&s.surface_rate_deg_s, 0),
-            yes(s.chattering),
-        );
-    }
-    if let Some(s) = rows.first()
-        && !s.reference_feasible
-    {
-        println!(
-            "the reference is outside what the surfaces can do: it needs {} of the aileron/elevator/rudder limits",
-            surfaces(&s.required_surface_share, 2)
-        );
-    }
-    for s in rows {
-        if let (Some(a), Some(b)) = (s.effectiveness_error_start, s.effectiveness_error_end)
-            && model != airframe
-        {
-            println!(
-                "{}: effectiveness model error |D^-1 (G_hat - G)| {a:.2} at the start, {b:.2} at the end",
-                s.controller
-            );
-        }
-    }
-    for s in rows.iter().filter(|s| s.lost_control) {
-        println!(
-            "{} lost control: {}",
-            s.controller,
-            s.lost_control_reason.as_deref().unwrap_or("?")
-        );
-    }
-    if let Some(c) = rows.iter().find(|s| s.controller == "composite") {
-        let max = |a: &Axes| a.roll.max(a.pitch).max(a.yaw);
-        for b in rows.iter().filter(|s| s.controller != "composite") {
-            let ratio = max(&c.max_abs_tracking_error_deg_after_5s)
-                / max(&b.max_abs_tracking_error_deg_after_5s);
-            if ratio.is_nan() {
-                println!(
-                    "max error after 5 s, composite / {}: undefined (a run ended before 5 s)",
-                    b.controller
-                );
-            } else {
-                println!(
-                    "max error after 5 s, composite / {}: {ratio:.3}",
-                    b.controller
-                );
-            }
-        }
-    }
-}
-
-fn on(b: bool) -> &'static str {
-    if b { "on" } else { "off" }
-}
-
-fn yes(b: bool) -> &'static str {
-    if b { "yes" } else { "no" }
 }

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import time
 from dataclasses import dataclass, field
 from typing import Callable, Iterator, Optional, Sequence
@@ -14,7 +15,7 @@ import numpy as np
 
 from .plant import Plant, Truth, session_config
 from .report import metrics, plot, table, write_json
-from .scenario import AXES, KINDS, Reference, Scenario, scenario_from_args, wrap
+from .scenario import AXES, KINDS, NEEDS_GYRO, Reference, Scenario, scenario_from_args, wrap
 
 # Loss of control: the attitude left this envelope, or a value became
 # non-finite. A 20 degree bank command leaves a wide margin to 75 degrees.
@@ -39,6 +40,7 @@ class Trace:
     command: list = field(default_factory=list)
     saturated: list = field(default_factory=list)
     airspeed: list = field(default_factory=list)
+    sideslip: list = field(default_factory=list)
     rpc_s: float = 0.0
     sim_s: float = 0.0
     wall_s: float = 0.0
@@ -99,6 +101,7 @@ def fly(client, kind: str, make_plant: Callable[[], Plant], scenario: Scenario, 
             trace.truth.append(truth.attitude.copy())
             trace.rates.append(truth.rates.copy())
             trace.airspeed.append(truth.airspeed)
+            trace.sideslip.append(truth.sideslip)
             trace.reference.append(np.asarray(result.reference, dtype=float))
             trace.measured.append(y)
             trace.fault.append(scenario.fault(t))
@@ -111,6 +114,11 @@ def fly(client, kind: str, make_plant: Callable[[], Plant], scenario: Scenario, 
                 break
     trace.wall_s = time.perf_counter() - start
     return trace
+
+
+def compared_kinds(scenario: Scenario) -> tuple:
+    """Every kind, without those that need the gyro when the run has none."""
+    return tuple(k for k in KINDS if scenario.gyro or k not in NEEDS_GYRO)
 
 
 def describe(info: dict) -> str:
@@ -143,7 +151,9 @@ def run(args: argparse.Namespace, make_plant: Callable[[], Plant], title: str,
     from skyhold import Client
 
     scenario = scenario_from_args(args)
-    kinds = KINDS if args.compare else (args.controller,)
+    kinds = compared_kinds(scenario) if args.compare else (args.controller,)
+    # The same run without the drift, beside it: control and fault handling apart.
+    clean = dataclasses.replace(scenario, fault_deg=None) if args.compare and scenario.fault_deg is not None else None
     info = make_plant().describe()
     print(describe(info))
     traces, results = {}, {}
@@ -151,6 +161,9 @@ def run(args: argparse.Namespace, make_plant: Callable[[], Plant], title: str,
         for kind in kinds:
             traces[kind] = fly(client, kind, make_plant, scenario, preset=args.preset, overrides=overrides)
             results[kind] = metrics(traces[kind], scenario)
+            if clean is not None:
+                clean_trace = fly(client, kind, make_plant, clean, preset=args.preset, overrides=overrides)
+                results[kind]["clean"] = metrics(clean_trace, clean)
     print(table(results))
     for kind, m in results.items():
         print(f"{kind}: {m['steps']} steps, {m.get('steps_per_second', 0):.0f} steps/s; "

@@ -35,6 +35,7 @@ class Truth:
     attitude: np.ndarray  # phi, theta, psi (rad)
     rates: np.ndarray  # p, q, r (rad/s)
     airspeed: float  # true airspeed (m/s)
+    sideslip: float = float("nan")  # true sideslip (rad), positive with the wind from the right; nan: not known
 
 
 class Plant(Protocol):
@@ -112,9 +113,15 @@ def session_config(kind: str, plant: Plant, scenario: Scenario) -> dict:
             "pitch": unbounded if ranges is None else {"unbounded": False, "min": -ranges[1], "max": ranges[1]},
             "yaw": unbounded,
         }
-    elif kind == "backstepping":
+    elif kind in ("backstepping", "indi"):
         config["effectiveness"] = _matrix(plant.effectiveness)
+        if kind == "indi":
+            config["gyro"] = scenario.gyro
     elif kind == "cascade":
         # the signs of G's diagonal: the commands are in this convention
         config["control_signs"] = {a: float(np.sign(plant.effectiveness[i, i])) for i, a in enumerate(AXES)}
+        if not scenario.yaw_steps:
+            # PX4's heading loop is its navigation controller's, flown when
+            # the run commands a heading (the server's default); none here
+            config["heading_time_constant"] = 0.0
     return config

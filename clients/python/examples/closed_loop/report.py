@@ -21,10 +21,13 @@ def _axes(v) -> dict:
 def metrics(trace: Trace, scenario: Scenario) -> dict:
     """Tracking error is truth minus the reference the controller tracked
     (what the aircraft did, not what the controller believes), over the whole
-    run; the chatter metrics are `chatter.chatter`'s."""
+    run; the sideslip is the truth's (how well turns are coordinated, the
+    rudder's job, apart from the heading); the chatter metrics are
+    `chatter.chatter`'s."""
     if not trace.t:
         nan = {a: float("nan") for a in AXES}
         return {"rms_tracking_error_deg": nan, "max_abs_tracking_error_deg": nan, "saturated_fraction": 1.0,
+                "rms_sideslip_deg": float("nan"),
                 "lost_control": True, "lost_reason": trace.lost_reason, "steps": 0, "chattering": False,
                 "surface_rate_deg_s": dict.fromkeys(SURFACES, 0.0),
                 "command_reversals_per_s": dict.fromkeys(SURFACES, 0.0)}
@@ -40,6 +43,7 @@ def metrics(trace: Trace, scenario: Scenario) -> dict:
     lost_control = trace.lost_control or n < scenario.steps or not np.all(np.isfinite(err))
     return {
         "rms_tracking_error_deg": _axes(rms),
+        "rms_sideslip_deg": float(np.degrees(np.sqrt(np.mean(trace.arrays("sideslip") ** 2)))),
         "max_abs_tracking_error_deg": _axes(mx),
         "saturated_fraction": float(np.mean(trace.saturated)),
         "lost_control": bool(lost_control),
@@ -60,28 +64,54 @@ def _per_surface(values: dict, digits: int) -> str:
     return "/".join(f"{values.get(s, float('nan')):.{digits}f}" for s in SURFACES)
 
 
+def _apart(m: dict) -> str:
+    r = m["rms_tracking_error_deg"]
+    return f"{r['roll']:6.2f} {r['pitch']:6.2f} {r['yaw']:6.2f} {m['rms_sideslip_deg']:6.2f}"
+
+
+def fair_table(results: dict) -> str:
+    """Roll and pitch (the attitude loop), yaw (the heading) and sideslip
+    (the coordination), RMS over the run, without the sensor drift beside
+    with it: what each controller's control is worth and what its fault
+    handling adds. Empty when no result has its clean twin."""
+    if not any("clean" in m for m in results.values()):
+        return ""
+    cols = f"{'roll':>6} {'pitch':>6} {'yaw':>6} {'beta':>6}"
+    lines = [f"{'':<13} {'no sensor drift':^27} | {'with the drift':^27}", f"{'controller':<13} {cols} | {cols}"]
+    for kind, m in results.items():
+        clean = _apart(m["clean"]) if "clean" in m else " " * 27
+        lines.append(f"{kind:<13} {clean} | {_apart(m)}")
+    lines.append("RMS over the run, deg; beta = true sideslip")
+    return "\n".join(lines)
+
+
 def table(results: dict) -> str:
-    head = (f"{'controller':<13} {'RMS roll':>8} {'pitch':>6} {'yaw':>6}  {'max roll':>8} {'pitch':>6} {'yaw':>6}"
+    head = (f"{'controller':<13} {'RMS roll':>8} {'pitch':>6} {'yaw':>6} {'beta':>6}  {'max roll':>8} {'pitch':>6} {'yaw':>6}"
             f"  {'sat %':>6}  {'lost':>4}  {'rev/s a/e/r':>15} {'|du/dt| a/e/r':>15} {'chat':>4}"
             f"  {'steps/s':>7} {'rpc s':>6} {'sim s':>6}")
     lines = [head, "-" * len(head)]
     for kind, m in results.items():
         r, x = m["rms_tracking_error_deg"], m["max_abs_tracking_error_deg"]
         lines.append(
-            f"{kind:<13} {r['roll']:8.2f} {r['pitch']:6.2f} {r['yaw']:6.2f}  {x['roll']:8.2f} {x['pitch']:6.2f} "
+            f"{kind:<13} {r['roll']:8.2f} {r['pitch']:6.2f} {r['yaw']:6.2f} {m['rms_sideslip_deg']:6.2f}  "
+            f"{x['roll']:8.2f} {x['pitch']:6.2f} "
             f"{x['yaw']:6.2f}  {100 * m['saturated_fraction']:6.1f}  {'yes' if m['lost_control'] else 'no':>4}  "
             f"{_per_surface(m['command_reversals_per_s'], 1):>15} {_per_surface(m['surface_rate_deg_s'], 0):>15} "
             f"{'yes' if m['chattering'] else 'no':>4}  "
             f"{m.get('steps_per_second', float('nan')):7.0f} {m.get('rpc_seconds', float('nan')):6.2f} "
             f"{m.get('simulator_seconds', float('nan')):6.2f}"
         )
-    lines.append("tracking error = truth - the reference tracked, deg, whole run; sat % = steps with any surface\n"
+    lines.append("tracking error = truth - the reference tracked, deg, whole run; beta = RMS true sideslip, deg;\n"
+                 "sat % = steps with any surface "
                  "saturated; rev/s = command reversals per second (steps > 0.1% of travel changing sign);\n"
                  "|du/dt| = mean surface rate, deg/s; chat = more than 5 reversals/s on a surface")
     for kind, m in results.items():
         if m.get("lost_reason"):
             lines.append(f"{kind}: lost control at {m['lost_reason']}")
-    return "\n".join(lines)
+        if m.get("clean", {}).get("lost_reason"):
+            lines.append(f"{kind}, no sensor drift: lost control at {m['clean']['lost_reason']}")
+    fair = fair_table(results)
+    return "\n".join(lines) + ("\n\n" + fair if fair else "")
 
 
 def write_json(path: str, results: dict, scenario: Scenario, plant_info: dict) -> None:
@@ -96,7 +126,7 @@ def plot(path: str, traces: dict, scenario: Scenario, title: str) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    colours = {"composite": "tab:blue", "backstepping": "tab:orange", "cascade": "tab:green"}
+    colours = {"composite": "tab:blue", "backstepping": "tab:orange", "cascade": "tab:green", "indi": "tab:red"}
     fig, ax = plt.subplots(4, 3, figsize=(15, 13), sharex=True)
     first = next(iter(traces.values()))
     for kind, tr in traces.items():

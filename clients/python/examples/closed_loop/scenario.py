@@ -12,7 +12,10 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-KINDS = ("composite", "backstepping", "cascade")
+KINDS = ("composite", "backstepping", "cascade", "indi")
+# Kinds that take their angular acceleration from the gyro: left out of a
+# comparison without one.
+NEEDS_GYRO = ("indi",)
 AXES = ("roll", "pitch", "yaw")
 SURFACES = ("aileron", "elevator", "rudder")
 GRAVITY = 9.80665
@@ -180,7 +183,9 @@ def add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
                         "model has an engine, as an autopilot's outer loop would)")
     r = parser.add_argument_group("run")
     r.add_argument("--controller", choices=KINDS, default="composite", help="controller without --compare")
-    r.add_argument("--compare", action="store_true", help="run all three controllers on the same seed")
+    r.add_argument("--compare", action="store_true",
+                   help="run every controller on the same seed (INDI only with the gyro); with --fault, each also "
+                        "flies the run without it")
     r.add_argument("--preset", default="default", help="server preset of every controller (default 'default')")
     r.add_argument("--address", default=None, metavar="HOST:PORT",
                    help="a running skyhold server (default: start one on a free loopback port)")

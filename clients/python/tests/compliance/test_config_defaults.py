@@ -15,7 +15,7 @@ def unset_fields(message: Message, path: str = "") -> list[str]:
 
     A field with presence must be present; an enum without presence must not
     be its *_UNSPECIFIED zero; a sensor channel marked `unbounded` needs no
-    min/max.
+    min/max; a deprecated (retired) field is never echoed.
     """
     missing = []
     descriptor = message.DESCRIPTOR
@@ -25,6 +25,9 @@ def unset_fields(message: Message, path: str = "") -> list[str]:
         if fd.containing_oneof is not None and fd.containing_oneof.name == "kind":
             continue
         if unbounded and fd.name in ("min", "max"):
+            continue
+        if fd.GetOptions().deprecated:
+            assert not message.HasField(fd.name), f"{name} is retired but echoed"
             continue
         if fd.type == FieldDescriptor.TYPE_MESSAGE and not fd.is_repeated:
             if not message.HasField(fd.name):

@@ -15,6 +15,11 @@ if sys.version_info >= (3, 11):
 else:
     from typing_extensions import TypeAlias as _TypeAlias, Never as _Never
 
+if sys.version_info >= (3, 13):
+    from warnings import deprecated as _deprecated
+else:
+    from typing_extensions import deprecated as _deprecated
+
 DESCRIPTOR: _descriptor.FileDescriptor
 
 class _KinematicsMode:
@@ -1084,17 +1089,46 @@ class CascadeConfig(_message.Message):
     YAW_TIME_CONSTANT_FIELD_NUMBER: _builtins.int
     CONTROL_PERIOD_FIELD_NUMBER: _builtins.int
     YAW_MODE_FIELD_NUMBER: _builtins.int
+    MAX_BANK_FIELD_NUMBER: _builtins.int
+    MIN_AIRSPEED_RATIO_FIELD_NUMBER: _builtins.int
+    MAX_AIRSPEED_RATIO_FIELD_NUMBER: _builtins.int
+    HEADING_TIME_CONSTANT_FIELD_NUMBER: _builtins.int
     max_dt: _builtins.float
     roll_time_constant: _builtins.float
     pitch_time_constant: _builtins.float
     trim_airspeed: _builtins.float
     derivative_filter_bandwidth: _builtins.float
-    yaw_time_constant: _builtins.float
-    """Heading-hold time constant, s; 0 coordinates turns but holds no heading (PX4)."""
+    @_builtins.property
+    @_deprecated("""This field has been marked as deprecated using proto field options.""")
+    def yaw_time_constant(self) -> _builtins.float:
+        """Retired: a heading error added to the yaw rate, which PX4 has not. A
+        request that sets it is refused; heading_time_constant replaced it.
+        """
+
+    @yaw_time_constant.setter
+    @_deprecated("""This field has been marked as deprecated using proto field options.""")
+    def yaw_time_constant(self, value: _builtins.float) -> None:
+        """Retired: a heading error added to the yaw rate, which PX4 has not. A
+        request that sets it is refused; heading_time_constant replaced it.
+        """
+
     control_period: _builtins.float
     """Nominal control period, s."""
     yaw_mode: Global___YawMode.ValueType
-    """What the heading hold tracks."""
+    """What the heading loop tracks."""
+    max_bank: _builtins.float
+    """FW_R_LIM: the roll set-point's bound, heading loop included, rad."""
+    min_airspeed_ratio: _builtins.float
+    """FW_AIRSPD_STALL, FW_AIRSPD_MAX as fractions of trim_airspeed: the band
+    the airspeed is held to before it scales the rate loop and the turn
+    coordination (min in (0, 1], max at least 1).
+    """
+    max_airspeed_ratio: _builtins.float
+    heading_time_constant: _builtins.float
+    """The heading-to-bank loop of PX4's navigation controller, s: in the
+    coordinated yaw mode the roll set-point gains
+    atan(V sin(wrap(psi_d - psi)) / (g T)); 0: none.
+    """
     @_builtins.property
     def surfaces(self) -> Global___SurfaceLimits: ...
     @_builtins.property
@@ -1128,17 +1162,29 @@ class CascadeConfig(_message.Message):
         yaw_time_constant: _builtins.float | None = ...,
         control_period: _builtins.float | None = ...,
         yaw_mode: Global___YawMode.ValueType = ...,
+        max_bank: _builtins.float | None = ...,
+        min_airspeed_ratio: _builtins.float | None = ...,
+        max_airspeed_ratio: _builtins.float | None = ...,
+        heading_time_constant: _builtins.float | None = ...,
     ) -> None: ...
-    _HasFieldArgType: _TypeAlias = _typing.Literal["_control_period", b"_control_period", "_derivative_filter_bandwidth", b"_derivative_filter_bandwidth", "_max_dt", b"_max_dt", "_pitch_time_constant", b"_pitch_time_constant", "_roll_time_constant", b"_roll_time_constant", "_trim_airspeed", b"_trim_airspeed", "_yaw_time_constant", b"_yaw_time_constant", "control_period", b"control_period", "control_signs", b"control_signs", "derivative_filter_bandwidth", b"derivative_filter_bandwidth", "max_dt", b"max_dt", "max_rates", b"max_rates", "pitch", b"pitch", "pitch_time_constant", b"pitch_time_constant", "roll", b"roll", "roll_time_constant", b"roll_time_constant", "surfaces", b"surfaces", "trim_airspeed", b"trim_airspeed", "yaw", b"yaw", "yaw_time_constant", b"yaw_time_constant"]  # noqa: Y015
+    _HasFieldArgType: _TypeAlias = _typing.Literal["_control_period", b"_control_period", "_derivative_filter_bandwidth", b"_derivative_filter_bandwidth", "_heading_time_constant", b"_heading_time_constant", "_max_airspeed_ratio", b"_max_airspeed_ratio", "_max_bank", b"_max_bank", "_max_dt", b"_max_dt", "_min_airspeed_ratio", b"_min_airspeed_ratio", "_pitch_time_constant", b"_pitch_time_constant", "_roll_time_constant", b"_roll_time_constant", "_trim_airspeed", b"_trim_airspeed", "_yaw_time_constant", b"_yaw_time_constant", "control_period", b"control_period", "control_signs", b"control_signs", "derivative_filter_bandwidth", b"derivative_filter_bandwidth", "heading_time_constant", b"heading_time_constant", "max_airspeed_ratio", b"max_airspeed_ratio", "max_bank", b"max_bank", "max_dt", b"max_dt", "max_rates", b"max_rates", "min_airspeed_ratio", b"min_airspeed_ratio", "pitch", b"pitch", "pitch_time_constant", b"pitch_time_constant", "roll", b"roll", "roll_time_constant", b"roll_time_constant", "surfaces", b"surfaces", "trim_airspeed", b"trim_airspeed", "yaw", b"yaw", "yaw_time_constant", b"yaw_time_constant"]  # noqa: Y015
     def HasField(self, field_name: _HasFieldArgType) -> _builtins.bool: ...
-    _ClearFieldArgType: _TypeAlias = _typing.Literal["_control_period", b"_control_period", "_derivative_filter_bandwidth", b"_derivative_filter_bandwidth", "_max_dt", b"_max_dt", "_pitch_time_constant", b"_pitch_time_constant", "_roll_time_constant", b"_roll_time_constant", "_trim_airspeed", b"_trim_airspeed", "_yaw_time_constant", b"_yaw_time_constant", "control_period", b"control_period", "control_signs", b"control_signs", "derivative_filter_bandwidth", b"derivative_filter_bandwidth", "max_dt", b"max_dt", "max_rates", b"max_rates", "pitch", b"pitch", "pitch_time_constant", b"pitch_time_constant", "roll", b"roll", "roll_time_constant", b"roll_time_constant", "surfaces", b"surfaces", "trim_airspeed", b"trim_airspeed", "yaw", b"yaw", "yaw_mode", b"yaw_mode", "yaw_time_constant", b"yaw_time_constant"]  # noqa: Y015
+    _ClearFieldArgType: _TypeAlias = _typing.Literal["_control_period", b"_control_period", "_derivative_filter_bandwidth", b"_derivative_filter_bandwidth", "_heading_time_constant", b"_heading_time_constant", "_max_airspeed_ratio", b"_max_airspeed_ratio", "_max_bank", b"_max_bank", "_max_dt", b"_max_dt", "_min_airspeed_ratio", b"_min_airspeed_ratio", "_pitch_time_constant", b"_pitch_time_constant", "_roll_time_constant", b"_roll_time_constant", "_trim_airspeed", b"_trim_airspeed", "_yaw_time_constant", b"_yaw_time_constant", "control_period", b"control_period", "control_signs", b"control_signs", "derivative_filter_bandwidth", b"derivative_filter_bandwidth", "heading_time_constant", b"heading_time_constant", "max_airspeed_ratio", b"max_airspeed_ratio", "max_bank", b"max_bank", "max_dt", b"max_dt", "max_rates", b"max_rates", "min_airspeed_ratio", b"min_airspeed_ratio", "pitch", b"pitch", "pitch_time_constant", b"pitch_time_constant", "roll", b"roll", "roll_time_constant", b"roll_time_constant", "surfaces", b"surfaces", "trim_airspeed", b"trim_airspeed", "yaw", b"yaw", "yaw_mode", b"yaw_mode", "yaw_time_constant", b"yaw_time_constant"]  # noqa: Y015
     def ClearField(self, field_name: _ClearFieldArgType) -> None: ...
     _WhichOneofReturnType__control_period: _TypeAlias = _typing.Literal["control_period"]  # noqa: Y015
     _WhichOneofArgType__control_period: _TypeAlias = _typing.Literal["_control_period", b"_control_period"]  # noqa: Y015
     _WhichOneofReturnType__derivative_filter_bandwidth: _TypeAlias = _typing.Literal["derivative_filter_bandwidth"]  # noqa: Y015
     _WhichOneofArgType__derivative_filter_bandwidth: _TypeAlias = _typing.Literal["_derivative_filter_bandwidth", b"_derivative_filter_bandwidth"]  # noqa: Y015
+    _WhichOneofReturnType__heading_time_constant: _TypeAlias = _typing.Literal["heading_time_constant"]  # noqa: Y015
+    _WhichOneofArgType__heading_time_constant: _TypeAlias = _typing.Literal["_heading_time_constant", b"_heading_time_constant"]  # noqa: Y015
+    _WhichOneofReturnType__max_airspeed_ratio: _TypeAlias = _typing.Literal["max_airspeed_ratio"]  # noqa: Y015
+    _WhichOneofArgType__max_airspeed_ratio: _TypeAlias = _typing.Literal["_max_airspeed_ratio", b"_max_airspeed_ratio"]  # noqa: Y015
+    _WhichOneofReturnType__max_bank: _TypeAlias = _typing.Literal["max_bank"]  # noqa: Y015
+    _WhichOneofArgType__max_bank: _TypeAlias = _typing.Literal["_max_bank", b"_max_bank"]  # noqa: Y015
     _WhichOneofReturnType__max_dt: _TypeAlias = _typing.Literal["max_dt"]  # noqa: Y015
     _WhichOneofArgType__max_dt: _TypeAlias = _typing.Literal["_max_dt", b"_max_dt"]  # noqa: Y015
+    _WhichOneofReturnType__min_airspeed_ratio: _TypeAlias = _typing.Literal["min_airspeed_ratio"]  # noqa: Y015
+    _WhichOneofArgType__min_airspeed_ratio: _TypeAlias = _typing.Literal["_min_airspeed_ratio", b"_min_airspeed_ratio"]  # noqa: Y015
     _WhichOneofReturnType__pitch_time_constant: _TypeAlias = _typing.Literal["pitch_time_constant"]  # noqa: Y015
     _WhichOneofArgType__pitch_time_constant: _TypeAlias = _typing.Literal["_pitch_time_constant", b"_pitch_time_constant"]  # noqa: Y015
     _WhichOneofReturnType__roll_time_constant: _TypeAlias = _typing.Literal["roll_time_constant"]  # noqa: Y015
@@ -1152,7 +1198,15 @@ class CascadeConfig(_message.Message):
     @_typing.overload
     def WhichOneof(self, oneof_group: _WhichOneofArgType__derivative_filter_bandwidth) -> _WhichOneofReturnType__derivative_filter_bandwidth | None: ...
     @_typing.overload
+    def WhichOneof(self, oneof_group: _WhichOneofArgType__heading_time_constant) -> _WhichOneofReturnType__heading_time_constant | None: ...
+    @_typing.overload
+    def WhichOneof(self, oneof_group: _WhichOneofArgType__max_airspeed_ratio) -> _WhichOneofReturnType__max_airspeed_ratio | None: ...
+    @_typing.overload
+    def WhichOneof(self, oneof_group: _WhichOneofArgType__max_bank) -> _WhichOneofReturnType__max_bank | None: ...
+    @_typing.overload
     def WhichOneof(self, oneof_group: _WhichOneofArgType__max_dt) -> _WhichOneofReturnType__max_dt | None: ...
+    @_typing.overload
+    def WhichOneof(self, oneof_group: _WhichOneofArgType__min_airspeed_ratio) -> _WhichOneofReturnType__min_airspeed_ratio | None: ...
     @_typing.overload
     def WhichOneof(self, oneof_group: _WhichOneofArgType__pitch_time_constant) -> _WhichOneofReturnType__pitch_time_constant | None: ...
     @_typing.overload

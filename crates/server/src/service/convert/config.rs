@@ -30,9 +30,23 @@ macro_rules! mirror {
         mirror!($name { $($scalar),* ; $($message),* ; });
     };
     ($name:ident { $($scalar:ident),* ; $($message:ident),* ; $($mode:ident),* }) => {
+        mirror!($name { $($scalar),* ; $($message),* ; $($mode),* ; retired: });
+    };
+    // `retired`: fields the contract keeps for the wire, which a request may
+    // no longer set (each named with what replaced it).
+    ($name:ident { $($scalar:ident),* ; $($message:ident),* ; $($mode:ident),* ; retired: $($retired:ident => $instead:literal),* }) => {
         impl Overlay<proto::$name> for control::$name {
-            #[allow(unused_variables)]
+            // A retired field is read on purpose: to refuse it.
+            #[allow(unused_variables, deprecated)]
             fn overlay(&mut self, overrides: &proto::$name, path: &str, violations: &mut Vec<FieldViolation>) {
+                $(
+                    if overrides.$retired.is_some() {
+                        violations.push(FieldViolation::new(
+                            join_path(path, stringify!($retired)),
+                            concat!("is no longer accepted: ", $instead),
+                        ));
+                    }
+                )*
                 $( if let Some(value) = overrides.$scalar { self.$scalar = value; } )*
                 $(
                     if let Some(message) = &overrides.$message {
@@ -52,11 +66,13 @@ macro_rules! mirror {
 
         impl ToProto for control::$name {
             type Proto = proto::$name;
+            #[allow(deprecated)]
             fn to_proto(&self) -> proto::$name {
                 proto::$name {
                     $( $scalar: Some(self.$scalar), )*
                     $( $message: Some(self.$message.to_proto()), )*
                     $( $mode: yaw_mode_to_proto(self.$mode) as i32, )*
+                    $( $retired: None, )*
                 }
             }
         }
@@ -131,9 +147,10 @@ mirror!(IndiConfig {
 mirror!(RateLoopAxis { p, i, imax, ff ; });
 mirror!(CascadeConfig {
     max_dt, roll_time_constant, pitch_time_constant, trim_airspeed, derivative_filter_bandwidth,
-    yaw_time_constant, control_period ;
+    heading_time_constant, control_period, max_bank, min_airspeed_ratio, max_airspeed_ratio ;
     surfaces, max_rates, roll, pitch, yaw, control_signs ;
-    yaw_mode
+    yaw_mode ;
+    retired: yaw_time_constant => "PX4's heading loop replaced it: heading_time_constant banks towards the heading (coordinated yaw mode)"
 });
 
 /// Applies set surface limits over `surfaces` (the airframe message's, which
@@ -350,6 +367,33 @@ mod tests {
             assert!(Controller::new(&rebuilt).is_ok());
             assert_eq!(rebuilt, source, "{kind:?} {from} over {over}");
         }
+    }
+
+    #[test]
+    #[allow(deprecated)]
+    fn a_retired_field_is_refused_by_name_and_never_echoed() {
+        let mut config = preset(ControllerKind::Cascade, "default").unwrap();
+        let before = config.clone();
+        let overrides = proto::ControllerConfig {
+            kind: Some(ProtoKind::Cascade(proto::CascadeConfig {
+                yaw_time_constant: Some(2.0),
+                ..Default::default()
+            })),
+        };
+        let violations = overlay(&mut config, Some(&overrides));
+        assert_eq!(violations.len(), 1, "{violations:?}");
+        assert_eq!(violations[0].field, "config.cascade.yaw_time_constant");
+        assert!(violations[0].description.contains("heading_time_constant"));
+        assert_eq!(config, before);
+        let control::ControllerConfig::Cascade(cascade) = before else {
+            panic!("the cascade preset is a cascade")
+        };
+        let echoed = cascade.to_proto();
+        assert_eq!(echoed.yaw_time_constant, None);
+        assert_eq!(
+            echoed.heading_time_constant,
+            Some(cascade.heading_time_constant)
+        );
     }
 
     #[test]
