@@ -146,8 +146,7 @@ def fly_model(task: tuple[str, str, float, bool]) -> dict:
                 key = f"{kind}{'' if gyro else '_no_gyro'}"
                 results[key] = cl.metrics(trace, sc)
                 if all_kinds:
-                    clean = dataclasses.replace(sc, fault_deg=None)
-                    results[key]["clean"] = cl.metrics(cl.fly(client, kind, template, clean), clean)
+                    results[key]["clean"] = cl.fly_clean(client, kind, template, sc)
     out["controllers"] = results
     out["seconds"] = time.perf_counter() - started
     if _same_flight(results["composite"], results["cascade"]):

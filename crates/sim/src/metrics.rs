@@ -352,16 +352,18 @@ fn settle_times(scenario: &Scenario, s: &[Sample], completed_s: f64) -> Vec<Edge
     out
 }
 
-/// Per-axis maximum over runs; a NaN (an empty window: a run that ended
+/// The larger of two figures; a NaN (an empty window: a run that ended
 /// early) wins, since it is the worst.
+fn worst(a: f64, b: f64) -> f64 {
+    if a.is_nan() || b.is_nan() {
+        f64::NAN
+    } else {
+        a.max(b)
+    }
+}
+
+/// Per-axis `worst` over runs.
 fn worst_axes(items: &[&Summary], f: impl Fn(&Summary) -> Axes) -> Axes {
-    let worst = |a: f64, b: f64| {
-        if a.is_nan() || b.is_nan() {
-            f64::NAN
-        } else {
-            a.max(b)
-        }
-    };
     let mut w = Axes {
         roll: f64::NEG_INFINITY,
         pitch: f64::NEG_INFINITY,
@@ -432,17 +434,11 @@ impl Summary {
             rms_tracking_error_deg_after_5s: worst_axes(&items, |s| {
                 s.rms_tracking_error_deg_after_5s
             }),
-            // NaN (a run that ended before 5 s) stays NaN, as in worst_axes.
-            rms_sideslip_deg_after_5s: runs.iter().map(|s| s.rms_sideslip_deg_after_5s).fold(
-                f64::NEG_INFINITY,
-                |m, x| {
-                    if m.is_nan() || x.is_nan() {
-                        f64::NAN
-                    } else {
-                        m.max(x)
-                    }
-                },
-            ),
+            // A run that ended before 5 s keeps its NaN (`worst`).
+            rms_sideslip_deg_after_5s: runs
+                .iter()
+                .map(|s| s.rms_sideslip_deg_after_5s)
+                .fold(f64::NEG_INFINITY, worst),
             max_tracking_error_minus_drift_deg_after_5s: worst_axes(&items, |s| {
                 s.max_tracking_error_minus_drift_deg_after_5s
             }),

@@ -116,6 +116,14 @@ def fly(client, kind: str, make_plant: Callable[[], Plant], scenario: Scenario, 
     return trace
 
 
+def fly_clean(client, kind: str, make_plant: Callable[[], Plant], scenario: Scenario, preset: str = "default",
+              overrides: Optional[Callable[[str, Plant, Scenario], dict]] = None) -> dict:
+    """The metrics of `scenario` flown without its sensor drift: the clean
+    twin that grades control apart from fault handling."""
+    clean = dataclasses.replace(scenario, fault_deg=None)
+    return metrics(fly(client, kind, make_plant, clean, preset=preset, overrides=overrides), clean)
+
+
 def compared_kinds(scenario: Scenario) -> tuple:
     """Every kind, without those that need the gyro when the run has none."""
     return tuple(k for k in KINDS if scenario.gyro or k not in NEEDS_GYRO)
@@ -153,7 +161,7 @@ def run(args: argparse.Namespace, make_plant: Callable[[], Plant], title: str,
     scenario = scenario_from_args(args)
     kinds = compared_kinds(scenario) if args.compare else (args.controller,)
     # The same run without the drift, beside it: control and fault handling apart.
-    clean = dataclasses.replace(scenario, fault_deg=None) if args.compare and scenario.fault_deg is not None else None
+    with_clean = args.compare and scenario.fault_deg is not None
     info = make_plant().describe()
     print(describe(info))
     traces, results = {}, {}
@@ -161,9 +169,9 @@ def run(args: argparse.Namespace, make_plant: Callable[[], Plant], title: str,
         for kind in kinds:
             traces[kind] = fly(client, kind, make_plant, scenario, preset=args.preset, overrides=overrides)
             results[kind] = metrics(traces[kind], scenario)
-            if clean is not None:
-                clean_trace = fly(client, kind, make_plant, clean, preset=args.preset, overrides=overrides)
-                results[kind]["clean"] = metrics(clean_trace, clean)
+            if with_clean:
+                results[kind]["clean"] = fly_clean(client, kind, make_plant, scenario, preset=args.preset,
+                                                   overrides=overrides)
     print(table(results))
     for kind, m in results.items():
         print(f"{kind}: {m['steps']} steps, {m.get('steps_per_second', 0):.0f} steps/s; "
