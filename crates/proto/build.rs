@@ -9,6 +9,7 @@ use std::path::PathBuf;
 const SERVED: &[&str] = &[
     "skyhold/v1/types.proto",
     "skyhold/v1/config.proto",
+    "skyhold/v1/formation.proto",
     "skyhold/v1/control_service.proto",
 ];
 /// Bench-only: the echo service, the transport floor of `skyhold bench`.

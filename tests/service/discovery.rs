@@ -257,7 +257,7 @@ async fn health_and_reflection_answer_when_the_concurrency_limit_is_full() {
 }
 
 #[tokio::test]
-async fn gzip_is_accepted_and_sent_when_asked() {
+async fn gzip_is_accepted_and_sent_back_to_a_client_that_sends_it() {
     let server = TestServer::start().await;
     let channel = server.channel().await;
     let mut gzip = ControlServiceClient::new(channel.clone())
@@ -290,6 +290,11 @@ async fn gzip_is_accepted_and_sent_when_asked() {
         );
         assert_eq!(again.into_inner(), zipped);
     }
+    // A client that accepts gzip but sends plain requests (as grpcio does on
+    // every call) gets plain answers.
+    let mut accept_only = ControlServiceClient::new(channel.clone()).accept_compressed(Gzip);
+    let stepped = accept_only.step(step_request("zipped", 21)).await.unwrap();
+    assert!(stepped.metadata().get("grpc-encoding").is_none());
     // A client that sends gzip but does not accept it gets plain answers.
     let mut send_only = ControlServiceClient::new(channel.clone()).send_compressed(Gzip);
     let listed = send_only

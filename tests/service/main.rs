@@ -14,6 +14,7 @@ mod discovery;
 mod durable_state;
 mod errors;
 mod fault_panics;
+mod formation;
 mod fuzz_corpus;
 mod hardening_messages;
 mod hardening_requests;

@@ -16,6 +16,8 @@ formation would be:
   unary         the client API: `Session.step`
   batch         `Client.step_batch` with --batch-size sessions per call
   batch-stream  `Client.batch_stream().step_batch`, --batch-size sessions
+  formation     `Client.formation(...).step` on --batch-size sessions, the
+                inputs numpy arrays and the commands read as one array
 
 Requests are built per step (as a caller would) from a precomputed table of
 inputs and each answer's command is read (as a control loop would), so the
@@ -24,7 +26,10 @@ a simulator.
 
 The raw-stream floor runs in every invocation that runs `stream` or
 `aio-stream`, right before them, and their records carry `baseline` and
-`ratio_to_raw` {`p50`, `p99`, `throughput`} against it. `--repeat N` runs the
+`ratio_to_baseline` {`p50`, `p99`, `throughput`} against it. `formation` runs
+after `batch-stream` (added when not asked for), the same sessions' worth
+of steps through per-session messages, and its record carries the same
+ratios against it. `--repeat N` runs the
 modes N times over, each round with its own floor, as the machine's load
 drifts between rounds.
 """
@@ -44,12 +49,14 @@ import time
 from typing import Callable, Optional
 
 import grpc
+import numpy as np
 
 from skyhold import AsyncClient, Client, LocalServer
 from skyhold.v1 import control_service_pb2 as pb
 
-MODES = ("raw-stream", "stream", "aio-stream", "unary", "batch", "batch-stream")
-FLOOR_OF = ("stream", "aio-stream")
+MODES = ("raw-stream", "stream", "aio-stream", "unary", "batch", "batch-stream", "formation")
+# Each mode measured against another of the same round, and which.
+BASELINE_OF = {"stream": "raw-stream", "aio-stream": "raw-stream", "formation": "batch-stream"}
 DT = 0.001
 TABLE = 1000
 
@@ -150,7 +157,7 @@ def run_mode(client: Client, mode: str, batch_size: int, warmup: float, duration
     if mode == "aio-stream":
         steps, latencies, wall, cpu = asyncio.run(aio_closed_loop(client.address, warmup, duration))
         return record(mode, 1, steps, latencies, wall, cpu)
-    sessions = batch_size if mode.startswith("batch") else 1
+    sessions = batch_size if mode.startswith("batch") or mode == "formation" else 1
     created = [client.create_session("composite") for _ in range(sessions)]
     tables = [inputs(i) for i in range(sessions)]
     cleanup: list[Callable[[], None]] = []
@@ -203,6 +210,23 @@ def run_mode(client: Client, mode: str, batch_size: int, warmup: float, duration
                 session.step(DT, att, ref, gyro=gyro, airspeed=airspeed).command
                 return 1
 
+        elif mode == "formation":
+            formation = client.formation(created)
+            cleanup.append(formation.close)
+            # (TABLE, sessions, 3) arrays, as a vectorised simulator holds its state.
+            att = np.array([[t[k][0] for t in tables] for k in range(TABLE)])
+            ref = np.array([[t[k][1] for t in tables] for k in range(TABLE)])
+            gyro = np.array([[t[k][2] for t in tables] for k in range(TABLE)])
+            airspeed = np.array([[t[k][3] for t in tables] for k in range(TABLE)])
+
+            def step(k: int) -> int:
+                i = k % TABLE
+                answer = formation.step(DT, att[i], ref[i], gyro=gyro[i], airspeed=airspeed[i])
+                if answer.errors:
+                    answer.raise_for_errors()
+                answer.command
+                return len(answer.command)
+
         else:
             batch_stream = client.batch_stream() if mode == "batch-stream" else None
             if batch_stream is not None:
@@ -229,10 +253,10 @@ def run_mode(client: Client, mode: str, batch_size: int, warmup: float, duration
 
 
 def compare(record: dict, floor: dict) -> None:
-    """Adds the ratios of a client-API stream record to the raw-stub floor of its round."""
+    """Adds the ratios of a record to its baseline of the same round (`BASELINE_OF`)."""
     lat, base = record["latency_us"], floor["latency_us"]
     record["baseline"] = floor["mode"]
-    record["ratio_to_raw"] = {
+    record["ratio_to_baseline"] = {
         "p50": lat["p50"] / base["p50"] if base["p50"] else None,
         "p99": lat["p99"] / base["p99"] if base["p99"] else None,
         "throughput": record["throughput_steps_per_s"] / floor["throughput_steps_per_s"],
@@ -242,11 +266,11 @@ def compare(record: dict, floor: dict) -> None:
 def table(records: list[dict]) -> str:
     lines = [
         f"{'mode':<20} {'sessions':>8} {'p50 us':>9} {'p99 us':>9} {'max us':>9} {'steps/s':>10} {'cli cpu':>7}"
-        f" {'p50/raw':>8} {'tput/raw':>8}"
+        f" {'p50/base':>8} {'tput/base':>8}"
     ]
     for r in records:
         lat = r["latency_us"]
-        ratio = r.get("ratio_to_raw")
+        ratio = r.get("ratio_to_baseline")
         ratios = f" {ratio['p50']:>7.2f}x {ratio['throughput']:>7.2f}x" if ratio else ""
         lines.append(
             f"{r['mode']:<20} {r['sessions']:>8} {lat['p50']:>9.1f} {lat['p99']:>9.1f} {lat['max']:>9.1f} "
@@ -261,11 +285,11 @@ def summary(records: list[dict]) -> str:
     for mode in dict.fromkeys(r["mode"] for r in records):
         rows = [r for r in records if r["mode"] == mode]
         line = f"{mode}: median of {len(rows)} rounds {statistics.median(r['throughput_steps_per_s'] for r in rows):.0f} steps/s"
-        ratios = [r["ratio_to_raw"] for r in rows if "ratio_to_raw" in r]
+        ratios = [r["ratio_to_baseline"] for r in rows if "ratio_to_baseline" in r]
         if ratios:
             p50 = statistics.median(x["p50"] for x in ratios if x["p50"] is not None)
             tput = statistics.median(x["throughput"] for x in ratios)
-            line += f", p50/raw {p50:.2f}x, tput/raw {tput:.2f}x"
+            line += f", p50/base {p50:.2f}x, tput/base {tput:.2f}x"
         lines.append(line)
     return "\n".join(lines)
 
@@ -286,8 +310,9 @@ def main(argv: Optional[list[str]] = None) -> int:
         parser.error(f"--modes: unknown {unknown} (expected {', '.join(MODES)})")
     if args.batch_size < 1 or args.duration <= 0 or args.warmup < 0 or args.repeat < 1:
         parser.error("--batch-size and --repeat must be >= 1, --duration > 0 and --warmup >= 0")
-    if any(m in FLOOR_OF for m in modes) and "raw-stream" not in modes:
-        modes.insert(0, "raw-stream")
+    for mode, base in BASELINE_OF.items():
+        if mode in modes and base not in modes:
+            modes.insert(modes.index(mode), base)
 
     server = None if args.address else LocalServer().start()
     address = args.address or server.address
@@ -295,13 +320,13 @@ def main(argv: Optional[list[str]] = None) -> int:
     try:
         with Client(address, timeout=30.0) as client:
             for _ in range(args.repeat):
-                floor = None
+                done: dict[str, dict] = {}
                 for mode in modes:
                     record = run_mode(client, mode, args.batch_size, args.warmup, args.duration)
-                    if mode == "raw-stream":
-                        floor = record
-                    elif mode in FLOOR_OF and floor is not None:
-                        compare(record, floor)
+                    base = done.get(BASELINE_OF.get(mode, ""))
+                    if base is not None:
+                        compare(record, base)
+                    done[mode] = record
                     records.append(record)
                     print(f"python bench: {mode} done", file=sys.stderr)
     finally:

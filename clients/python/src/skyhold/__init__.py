@@ -31,6 +31,7 @@ from skyhold.errors import (
     Unauthenticated,
     Unavailable,
 )
+from skyhold.formation import Formation, FormationAnswer
 from skyhold.result import SessionInfo, StepResult
 from skyhold.retry import NO_RETRY, RetryPolicy
 from skyhold.server import LocalServer, ServerError
@@ -52,6 +53,8 @@ __all__ = [
     "DeadlineExceeded",
     "FailedPrecondition",
     "FieldViolation",
+    "Formation",
+    "FormationAnswer",
     "Internal",
     "InvalidArgument",
     "LocalServer",

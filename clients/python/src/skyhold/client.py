@@ -14,6 +14,7 @@ from skyhold import convert
 from skyhold.channel import TlsLike, metadata, sync_channel
 from skyhold.convert import AirframeLike, ConfigLike, Vector
 from skyhold.errors import AlreadyExists, NotFound, SkyholdError, from_rpc_error
+from skyhold.formation import Formation
 from skyhold.replay import ReplayLog, is_behind
 from skyhold.result import BatchResult, SessionInfo, StepResult, batch_results
 from skyhold.retry import NO_RETRY, RetryPolicy, call_with_retry, created_by_lost_attempt
@@ -239,6 +240,25 @@ class Client:
         """A lockstep stream of batches (`BatchStream.step_batch`), routed by
         `route` (default: the first session of its first batch)."""
         return BatchStream(self, step_timeout=step_timeout, stream_timeout=stream_timeout, route=route)
+
+    def formation(
+        self,
+        sessions: Iterable[str | Session],
+        *,
+        estimates: bool = False,
+        step_timeout: float | None = None,
+        stream_timeout: float = 3600.0,
+        route: str | None = None,
+    ) -> Formation:
+        """A formation of `sessions` (ids or `Session`s), stepped together from
+        numpy arrays (`Formation.step`) on one `StepFormation` stream, routed
+        by `route` (default: the first session's id). `estimates` adds the
+        estimates columns to every answer. The formation keeps its own
+        sequence numbers: while it is in use, step its sessions through it."""
+        ids = [s.session_id if isinstance(s, Session) else s for s in sessions]
+        return Formation(
+            self, ids, estimates=estimates, step_timeout=step_timeout, stream_timeout=stream_timeout, route=route
+        )
 
 
 class Session:

@@ -61,8 +61,12 @@ class _Lockstep(Generic[_Request, _Response]):
         step_timeout: float | None,
         stream_timeout: float,
         route: str | None,
+        opening: tuple[_Request, Callable[[_Response], None]] | None = None,
     ) -> None:
         self._client = client
+        # A message every call starts with (a formation's open), and what
+        # reads its answer; sent again on every reconnect.
+        self._opening = opening
         self.route = check_route(route)
         # The replica of the call open now, read from its headers once.
         self.replica: str | None = None
@@ -141,9 +145,24 @@ class _Lockstep(Generic[_Request, _Response]):
 
         return call_with_retry(self._client.retry, attempt, failed=failure)
 
-    def _attempt(self, message: _Request) -> _Response:
+    def connect(self) -> None:
+        """Opens the call now (with its opening message), under the retry policy."""
+        with self._exchange_lock:
+            if self._call is None:
+                call_with_retry(self._client.retry, self._connect)
+
+    def _connect(self) -> None:
         if self._call is None:
             self._open()
+            if self._opening is not None:
+                message, read = self._opening
+                read(self._roundtrip(message))
+
+    def _attempt(self, message: _Request) -> _Response:
+        self._connect()
+        return self._roundtrip(message)
+
+    def _roundtrip(self, message: _Request) -> _Response:
         call, requests = self._call, self._requests
         assert call is not None and requests is not None
         self._waiting_since = _monotonic()

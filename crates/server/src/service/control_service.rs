@@ -16,7 +16,9 @@ use super::convert::{self, kind_from_proto, overlay, step_input};
 use super::status::stream_read_error;
 use super::telemetry::record_session_id;
 use crate::error::Error;
-use crate::session::{AnswerSize, BatchStep, Caller, NewSession, SessionStore, StepRecord};
+use crate::session::{
+    AnswerSize, BatchStep, Caller, Formation, NewSession, SessionStore, StepRecord,
+};
 
 /// Responses a stream may hold while its client is slow to read them. A full
 /// buffer stops reading requests, so a stream never queues unbounded work.
@@ -117,6 +119,69 @@ impl ControlService {
         let mut response = proto::StepBatchResponse { results };
         convert::fit_batch_answer(&mut response, self.max_message_size, streamed);
         Ok(response)
+    }
+}
+
+/// A `StepFormation` stream's formation, once its first message opened it.
+struct OpenFormation {
+    formation: Formation,
+    estimates: bool,
+}
+
+impl ControlService {
+    /// Answers one message of a `StepFormation` stream; a step's answer
+    /// comes with its rows' sequence numbers (for `--sync-commit`). An
+    /// `Err` ends the stream.
+    fn formation_item(
+        &self,
+        caller: &Caller,
+        open: &mut Option<OpenFormation>,
+        item: proto::StepFormationRequest,
+    ) -> Result<(proto::StepFormationResponse, Vec<u64>), Error> {
+        use proto::step_formation_request::Message as In;
+        use proto::step_formation_response::Message as Out;
+        let reply = |message| proto::StepFormationResponse {
+            message: Some(message),
+        };
+        match (item.message, open.as_ref()) {
+            (Some(In::Open(request)), None) => {
+                let durable = self.store.keeps_steps();
+                let answer = AnswerSize {
+                    bound: convert::formation_answer_bound(
+                        request.session_ids.len(),
+                        request.estimates,
+                        durable,
+                    ),
+                    limit: self.max_message_size,
+                };
+                let formation = Formation::open(request.session_ids, "open.session_ids", answer)?;
+                let opened =
+                    convert::formation_opened(self.store.open_formation(caller, &formation));
+                *open = Some(OpenFormation {
+                    formation,
+                    estimates: request.estimates,
+                });
+                Ok((reply(Out::Opened(opened)), Vec::new()))
+            }
+            (Some(In::Open(_)), Some(_)) => Err(Error::invalid(
+                "open",
+                "the formation is already open: a stream opens one formation, with its first message",
+            )),
+            (Some(In::Step(_)) | None, None) => Err(Error::invalid(
+                "open",
+                "required: the first message of a formation stream opens it",
+            )),
+            (None, Some(_)) => Err(Error::invalid("step", "required")),
+            (Some(In::Step(step)), Some(open)) => {
+                let rows = convert::formation_rows(&step, open.formation.len())?;
+                let sequences = rows.iter().map(|row| row.sequence).collect();
+                let outcomes = self.store.step_formation(caller, &open.formation, rows);
+                let mut answer =
+                    convert::formation_answer(outcomes, open.estimates, self.store.keeps_steps());
+                convert::fit_formation_answer(&mut answer, self.max_message_size);
+                Ok((reply(Out::Step(answer)), sequences))
+            }
+        }
     }
 }
 
@@ -371,6 +436,40 @@ impl ControlServiceRpc for ControlService {
                         batch_committed(&mut batch);
                     }
                     Ok(proto::StepBatchStreamResponse { batch: Some(batch) })
+                }
+            },
+        );
+        Ok(Response::new(stream))
+    }
+
+    type StepFormationStream = ReceiverStream<Result<proto::StepFormationResponse, Status>>;
+
+    async fn step_formation(
+        &self,
+        request: Request<Streaming<proto::StepFormationRequest>>,
+    ) -> Result<Response<Self::StepFormationStream>, Status> {
+        let service = self.clone();
+        let caller = caller_of(&request);
+        let peer = peer_of(&request);
+        let mut open = None;
+        let stream = spawn_lockstep(
+            request.into_inner(),
+            Span::current(),
+            peer,
+            move |item: proto::StepFormationRequest| {
+                let answer = service.formation_item(&caller, &mut open, item);
+                let commit = service.sync_commit();
+                async move {
+                    let (mut response, sequences) = answer?;
+                    if let (
+                        Some(commit),
+                        Some(proto::step_formation_response::Message::Step(step)),
+                    ) = (commit, &mut response.message)
+                    {
+                        commit.await;
+                        convert::formation_committed(step, &sequences);
+                    }
+                    Ok(response)
                 }
             },
         );

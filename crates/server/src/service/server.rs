@@ -111,8 +111,8 @@ pub async fn serve(
         .accept_compressed(Gzip)
         .send_compressed(Gzip);
 
-    // gzip is taken when a client sends it, and sent when a client accepts
-    // it. Tokens guard ControlService alone: health and reflection stay open.
+    // gzip is taken when a client sends it, and sent back to a client that
+    // sends it and accepts it (`transport::compress_answers_as_asked`). Tokens guard ControlService alone: health and reflection stay open.
     let control = InterceptedService::new(
         ControlServiceServer::new(ControlService::new(store.clone(), options.max_message_size))
             .max_decoding_message_size(options.max_message_size)
@@ -131,7 +131,8 @@ pub async fn serve(
     // Outermost the replica's name, on every response the layers make;
     // then the telemetry, so that every call is seen, shed ones too;
     // then the stream limits (an RPC is counted until its response ends),
-    // then the limit on RPCs in their handlers.
+    // then the limit on RPCs in their handlers; innermost, which answers
+    // are compressed.
     let layers = ServiceBuilder::new()
         .layer(replica_layer)
         .layer(TelemetryLayer::new(methods.clone(), metrics.clone()))
@@ -144,6 +145,7 @@ pub async fn serve(
             methods,
             metrics.clone(),
         ))
+        .map_request(transport::compress_answers_as_asked)
         .into_inner();
 
     let (drain_tx, drain_rx) = tokio::sync::oneshot::channel::<()>();

@@ -59,6 +59,20 @@ pub struct AnswerSize {
     pub limit: usize,
 }
 
+impl AnswerSize {
+    /// RESOURCE_EXHAUSTED, saying so and what to do (`advice`), when the
+    /// answer to `what` could exceed the limit.
+    pub(super) fn fits(self, what: &str, advice: &str) -> Result<()> {
+        if self.bound <= self.limit {
+            return Ok(());
+        }
+        Err(Error::ResourceExhausted(format!(
+            "the answer to {what} could take {} bytes, over the message size limit of {} bytes (--max-message-size); {advice}",
+            self.bound, self.limit
+        )))
+    }
+}
+
 /// One step of a batch, as converted from the request.
 #[derive(Debug, Clone)]
 pub struct BatchStep<'a> {
@@ -97,14 +111,10 @@ impl SessionStore {
         if !violations.is_empty() {
             return Err(Error::InvalidArgument(violations));
         }
-        if answer.bound > answer.limit {
-            return Err(Error::ResourceExhausted(format!(
-                "the answer to these {} steps could take {} bytes, over the message size limit of {} bytes (--max-message-size); no session was stepped: send fewer steps per batch",
-                steps.len(),
-                answer.bound,
-                answer.limit
-            )));
-        }
+        answer.fits(
+            &format!("these {} steps", steps.len()),
+            "no session was stepped: send fewer steps per batch",
+        )?;
         let mut first: HashMap<&str, usize> = HashMap::with_capacity(steps.len());
         let earlier: Vec<Option<usize>> = steps
             .iter()
@@ -122,11 +132,25 @@ impl SessionStore {
                 }
             })
             .collect();
+        Ok(self.step_each(caller, steps, earlier, "steps"))
+    }
+
+    /// Steps each of `steps` on its own, over the batch threads when there
+    /// are enough of them: one answered with an error naming `earlier` when
+    /// its session is stepped by an earlier one, errors named under
+    /// `label[i]`, answers in request order.
+    pub(super) fn step_each(
+        &self,
+        caller: &Caller,
+        steps: Vec<BatchStep<'_>>,
+        earlier: Vec<Option<usize>>,
+        label: &str,
+    ) -> Vec<Result<StepRecord>> {
         let one = |(i, (step, earlier)): (usize, (BatchStep<'_>, Option<usize>))| {
             match earlier {
                 Some(j) => Err(self.rejected(Error::invalid(
                     "session_id",
-                    format!("the session is already stepped by steps[{j}] of this batch"),
+                    format!("the session is already stepped by {label}[{j}] of this batch"),
                 ))),
                 None => self.step(
                     caller,
@@ -136,9 +160,9 @@ impl SessionStore {
                     step.input,
                 ),
             }
-            .map_err(|e| e.prefixed(&format!("steps[{i}]")))
+            .map_err(|e| e.prefixed(&format!("{label}[{i}]")))
         };
-        Ok(match self.batch_pool() {
+        match self.batch_pool() {
             Some(pool) if steps.len() >= 2 * MIN_STEPS_PER_THREAD => pool.install(|| {
                 steps
                     .into_par_iter()
@@ -154,6 +178,6 @@ impl SessionStore {
                 .enumerate()
                 .map(one)
                 .collect(),
-        })
+        }
     }
 }

@@ -9,6 +9,7 @@ mod configure;
 mod controller_session;
 pub mod durability;
 mod fault_injection;
+mod formation;
 mod id;
 mod observer;
 mod page_token;
@@ -22,6 +23,7 @@ pub use controller_session::{Session, SessionSnapshot, SessionSummary, StepRecor
 pub use fault_injection::{
     FAULT_INJECTION_PANIC, FAULT_INJECTION_SEQUENCE, enable_fault_injection,
 };
+pub use formation::{Formation, FormationRow};
 pub use id::{MAX_ID_LEN, generate_id, id_violation, require_id};
 pub use observer::{Removal, StoreObserver, Unobserved};
 pub use state::SessionState;

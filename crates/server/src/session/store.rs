@@ -345,6 +345,12 @@ impl SessionStore {
         self.journal.as_ref().map(Journal::describe)
     }
 
+    /// Whether steps are kept by a state store (their answers then say how
+    /// far it has committed).
+    pub fn keeps_steps(&self) -> bool {
+        self.journal.is_some()
+    }
+
     /// Whether answers wait for the state store (`--sync-commit`).
     pub fn sync_commit(&self) -> bool {
         self.journal.as_ref().is_some_and(Journal::sync_commit)

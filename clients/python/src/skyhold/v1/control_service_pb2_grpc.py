@@ -4,6 +4,7 @@ import grpc
 import warnings
 
 from skyhold.v1 import control_service_pb2 as skyhold_dot_v1_dot_control__service__pb2
+from skyhold.v1 import formation_pb2 as skyhold_dot_v1_dot_formation__pb2
 
 GRPC_GENERATED_VERSION = '1.85.1'
 GRPC_VERSION = grpc.__version__
@@ -85,6 +86,11 @@ class ControlServiceStub:
                 '/skyhold.v1.ControlService/StepBatchStream',
                 request_serializer=skyhold_dot_v1_dot_control__service__pb2.StepBatchStreamRequest.SerializeToString,
                 response_deserializer=skyhold_dot_v1_dot_control__service__pb2.StepBatchStreamResponse.FromString,
+                _registered_method=True)
+        self.StepFormation = channel.stream_stream(
+                '/skyhold.v1.ControlService/StepFormation',
+                request_serializer=skyhold_dot_v1_dot_formation__pb2.StepFormationRequest.SerializeToString,
+                response_deserializer=skyhold_dot_v1_dot_formation__pb2.StepFormationResponse.FromString,
                 _registered_method=True)
         self.SnapshotSession = channel.unary_unary(
                 '/skyhold.v1.ControlService/SnapshotSession',
@@ -171,6 +177,15 @@ class ControlServiceServicer:
         context.set_details('Method not implemented!')
         raise NotImplementedError('Method not implemented!')
 
+    def StepFormation(self, request_iterator, context):
+        """Lockstep swarm stepping in columns: the first message opens a formation
+        (its session ids), each later one steps all of them from packed arrays
+        and is answered with arrays (see formation.proto).
+        """
+        context.set_code(grpc.StatusCode.UNIMPLEMENTED)
+        context.set_details('Method not implemented!')
+        raise NotImplementedError('Method not implemented!')
+
     def SnapshotSession(self, request, context):
         """The whole session as a self-describing, versioned snapshot, to move it to
         another server (RestoreSession) or to keep it.
@@ -237,6 +252,11 @@ def add_ControlServiceServicer_to_server(servicer, server):
                     servicer.StepBatchStream,
                     request_deserializer=skyhold_dot_v1_dot_control__service__pb2.StepBatchStreamRequest.FromString,
                     response_serializer=skyhold_dot_v1_dot_control__service__pb2.StepBatchStreamResponse.SerializeToString,
+            ),
+            'StepFormation': grpc.stream_stream_rpc_method_handler(
+                    servicer.StepFormation,
+                    request_deserializer=skyhold_dot_v1_dot_formation__pb2.StepFormationRequest.FromString,
+                    response_serializer=skyhold_dot_v1_dot_formation__pb2.StepFormationResponse.SerializeToString,
             ),
             'SnapshotSession': grpc.unary_unary_rpc_method_handler(
                     servicer.SnapshotSession,
@@ -499,6 +519,33 @@ class ControlService:
             '/skyhold.v1.ControlService/StepBatchStream',
             skyhold_dot_v1_dot_control__service__pb2.StepBatchStreamRequest.SerializeToString,
             skyhold_dot_v1_dot_control__service__pb2.StepBatchStreamResponse.FromString,
+            options,
+            channel_credentials,
+            insecure,
+            call_credentials,
+            compression,
+            wait_for_ready,
+            timeout,
+            metadata,
+            _registered_method=True)
+
+    @staticmethod
+    def StepFormation(request_iterator,
+            target,
+            options=(),
+            channel_credentials=None,
+            call_credentials=None,
+            insecure=False,
+            compression=None,
+            wait_for_ready=None,
+            timeout=None,
+            metadata=None):
+        return grpc.experimental.stream_stream(
+            request_iterator,
+            target,
+            '/skyhold.v1.ControlService/StepFormation',
+            skyhold_dot_v1_dot_formation__pb2.StepFormationRequest.SerializeToString,
+            skyhold_dot_v1_dot_formation__pb2.StepFormationResponse.FromString,
             options,
             channel_credentials,
             insecure,

@@ -6,6 +6,7 @@ isort:skip_file
 from collections import abc as _abc
 from grpc import aio as _aio
 from skyhold.v1 import control_service_pb2 as _control_service_pb2
+from skyhold.v1 import formation_pb2 as _formation_pb2
 import abc as _abc_1
 import grpc as _grpc
 import sys
@@ -59,6 +60,11 @@ class ControlServiceStub:
     """Steps many sessions in one message (a whole formation of a swarm)."""
     StepBatchStream: _grpc.StreamStreamMultiCallable[_control_service_pb2.StepBatchStreamRequest, _control_service_pb2.StepBatchStreamResponse]
     """Lockstep swarm simulation: one batch response per batch request, in order."""
+    StepFormation: _grpc.StreamStreamMultiCallable[_formation_pb2.StepFormationRequest, _formation_pb2.StepFormationResponse]
+    """Lockstep swarm stepping in columns: the first message opens a formation
+    (its session ids), each later one steps all of them from packed arrays
+    and is answered with arrays (see formation.proto).
+    """
     SnapshotSession: _grpc.UnaryUnaryMultiCallable[_control_service_pb2.SnapshotSessionRequest, _control_service_pb2.SnapshotSessionResponse]
     """The whole session as a self-describing, versioned snapshot, to move it to
     another server (RestoreSession) or to keep it.
@@ -102,6 +108,11 @@ class ControlServiceAsyncStub(ControlServiceStub):
     """Steps many sessions in one message (a whole formation of a swarm)."""
     StepBatchStream: _aio.StreamStreamMultiCallable[_control_service_pb2.StepBatchStreamRequest, _control_service_pb2.StepBatchStreamResponse]  # type: ignore[assignment]
     """Lockstep swarm simulation: one batch response per batch request, in order."""
+    StepFormation: _aio.StreamStreamMultiCallable[_formation_pb2.StepFormationRequest, _formation_pb2.StepFormationResponse]  # type: ignore[assignment]
+    """Lockstep swarm stepping in columns: the first message opens a formation
+    (its session ids), each later one steps all of them from packed arrays
+    and is answered with arrays (see formation.proto).
+    """
     SnapshotSession: _aio.UnaryUnaryMultiCallable[_control_service_pb2.SnapshotSessionRequest, _control_service_pb2.SnapshotSessionResponse]  # type: ignore[assignment]
     """The whole session as a self-describing, versioned snapshot, to move it to
     another server (RestoreSession) or to keep it.
@@ -196,6 +207,17 @@ class ControlServiceServicer(metaclass=_abc_1.ABCMeta):
         context: _ServicerContext,
     ) -> _typing.Union[_abc.Iterator[_control_service_pb2.StepBatchStreamResponse], _abc.AsyncIterator[_control_service_pb2.StepBatchStreamResponse]]:
         """Lockstep swarm simulation: one batch response per batch request, in order."""
+
+    @_abc_1.abstractmethod
+    def StepFormation(
+        self,
+        request_iterator: _MaybeAsyncIterator[_formation_pb2.StepFormationRequest],
+        context: _ServicerContext,
+    ) -> _typing.Union[_abc.Iterator[_formation_pb2.StepFormationResponse], _abc.AsyncIterator[_formation_pb2.StepFormationResponse]]:
+        """Lockstep swarm stepping in columns: the first message opens a formation
+        (its session ids), each later one steps all of them from packed arrays
+        and is answered with arrays (see formation.proto).
+        """
 
     @_abc_1.abstractmethod
     def SnapshotSession(

@@ -61,16 +61,7 @@ pub fn batch_answer_bound(
     streamed: bool,
 ) -> usize {
     let widest = render_step(String::new(), &widest_record(), view).encoded_len();
-    let error = shortened(&proto::StepError {
-        code: i32::MAX,
-        message: "x".repeat(SHORT_ERROR_BYTES * 2),
-        field_violations: Vec::new(),
-        retry_delay: Some(prost_types::Duration {
-            seconds: i64::MAX,
-            nanos: 999_999_999,
-        }),
-    })
-    .encoded_len();
+    let error = widest_short_error();
     let answer: usize = steps
         .iter()
         .map(|step| {
@@ -85,39 +76,90 @@ pub fn batch_answer_bound(
     if streamed { field(answer) } else { answer }
 }
 
+/// The short form of the widest error an answer can carry.
+fn widest_short_error() -> usize {
+    shortened(&proto::StepError {
+        code: i32::MAX,
+        message: "x".repeat(SHORT_ERROR_BYTES * 2),
+        field_violations: Vec::new(),
+        retry_delay: Some(prost_types::Duration {
+            seconds: i64::MAX,
+            nanos: 999_999_999,
+        }),
+    })
+    .encoded_len()
+}
+
 /// Shrinks an answer that exceeds `limit` by putting its largest errors in
 /// their short form (an error changed no session, so nothing is lost). A
 /// batch admitted by `batch_answer_bound` always fits afterwards.
 pub fn fit_batch_answer(answer: &mut proto::StepBatchResponse, limit: usize, streamed: bool) {
     use proto::step_batch_result::Result as Item;
-    let is_error = |r: &proto::StepBatchResult| matches!(r.result, Some(Item::Error(_)));
     // Without errors the answer is within its bound, which fits.
-    if !answer.results.iter().any(is_error) {
-        return;
-    }
-    let size = |a: &proto::StepBatchResponse| {
-        let len = a.encoded_len();
-        if streamed { field(len) } else { len }
-    };
-    if size(answer) <= limit {
-        return;
-    }
-    let mut errors: Vec<(usize, usize)> = answer
+    if !answer
         .results
         .iter()
-        .enumerate()
-        .filter_map(|(i, r)| match &r.result {
-            Some(Item::Error(e)) => Some((e.encoded_len(), i)),
+        .any(|r| matches!(r.result, Some(Item::Error(_))))
+    {
+        return;
+    }
+    let len = answer.encoded_len();
+    let size = if streamed { field(len) } else { len };
+    let errors = answer
+        .results
+        .iter_mut()
+        .filter_map(|r| match &mut r.result {
+            Some(Item::Error(e)) => Some(e),
             _ => None,
-        })
-        .collect();
-    errors.sort_unstable_by(|a, b| b.cmp(a));
-    let mut excess = size(answer) - limit;
-    for (len, i) in errors {
-        if let Some(Item::Error(e)) = &mut answer.results[i].result {
-            *e = shortened(e);
-            excess = excess.saturating_sub(len.saturating_sub(e.encoded_len()));
-        }
+        });
+    shorten_errors(errors, size.saturating_sub(limit));
+}
+
+/// The most bytes the `StepFormationResponse` answering one step of a
+/// formation of `rows` sessions can take: every column whole, the
+/// estimates when asked, the durable sequences when kept, and an error
+/// (in its short form) for every row.
+pub fn formation_answer_bound(rows: usize, estimates: bool, durable: bool) -> usize {
+    let vectors = field(rows * 24);
+    let mut answer = vectors // command
+        + field(rows * 3) // saturated
+        + field(rows * 8) // step_index
+        + field(rows) // fault_observable
+        + field(rows * 8); // compute_time_ns
+    if durable {
+        answer += field(rows * 8);
+    }
+    if estimates {
+        answer += field(10 * vectors + field(rows * 72));
+    }
+    // FormationRowError: the row (a varint of at most 5 bytes) and the error.
+    let row_error = field(1 + 5 + field(widest_short_error()));
+    answer += rows * row_error;
+    field(answer)
+}
+
+/// As `fit_batch_answer`, for a formation's answer.
+pub fn fit_formation_answer(answer: &mut proto::FormationAnswer, limit: usize) {
+    if answer.errors.is_empty() {
+        return;
+    }
+    let size = field(answer.encoded_len());
+    let errors = answer.errors.iter_mut().filter_map(|e| e.error.as_mut());
+    shorten_errors(errors, size.saturating_sub(limit));
+}
+
+/// Puts the largest of `errors` in their short form until `excess` bytes are saved.
+fn shorten_errors<'a>(errors: impl Iterator<Item = &'a mut proto::StepError>, excess: usize) {
+    if excess == 0 {
+        return;
+    }
+    let mut errors: Vec<(usize, &mut proto::StepError)> =
+        errors.map(|e| (e.encoded_len(), e)).collect();
+    errors.sort_unstable_by_key(|e| std::cmp::Reverse(e.0));
+    let mut excess = excess;
+    for (len, e) in errors {
+        *e = shortened(e);
+        excess = excess.saturating_sub(len.saturating_sub(e.encoded_len()));
         if excess == 0 {
             break;
         }
@@ -201,5 +243,35 @@ mod tests {
             .filter(|r| matches!(r.result, Some(Item::Step(_))))
             .count();
         assert_eq!(steps_kept, 10);
+    }
+
+    #[test]
+    fn the_formation_bound_covers_whole_columns_and_an_error_per_row() {
+        use crate::error::Error;
+        use crate::service::convert::formation_answer;
+        let big = || Err(Error::invalid("f".repeat(300), "d".repeat(2000)));
+        for rows in [1, 7, 300] {
+            for estimates in [false, true] {
+                for durable in [false, true] {
+                    let bound = formation_answer_bound(rows, estimates, durable);
+                    let stepped = formation_answer(
+                        (0..rows).map(|_| Ok(widest_record())).collect(),
+                        estimates,
+                        durable,
+                    );
+                    let wrapped = |answer: proto::FormationAnswer| proto::StepFormationResponse {
+                        message: Some(proto::step_formation_response::Message::Step(answer)),
+                    };
+                    assert!(wrapped(stepped).encoded_len() <= bound);
+                    let mut failed =
+                        formation_answer((0..rows).map(|_| big()).collect(), estimates, durable);
+                    fit_formation_answer(&mut failed, bound);
+                    assert!(
+                        wrapped(failed).encoded_len() <= bound,
+                        "{rows} {estimates} {durable}"
+                    );
+                }
+            }
+        }
     }
 }
