@@ -362,3 +362,30 @@ async fn a_formation_whose_answer_cannot_fit_is_refused_at_the_open() {
     );
     server.stop().await;
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn with_sync_commit_every_stepped_row_is_answered_durable() {
+    use common::certs::Scratch;
+    use common::served::Served;
+    let dir = Scratch::new("formation-durable");
+    let server = Served::start(&[
+        "--state-dir",
+        dir.0.to_str().unwrap(),
+        "--commit-interval",
+        "10s",
+        "--sync-commit",
+    ]);
+    let mut client = server.client().await;
+    let mut ids: Vec<String> = (0..3).map(|i| format!("d{i}")).collect();
+    for id in &ids {
+        create(&mut client, id, ControllerKind::Cascade).await;
+    }
+    ids.push("ghost".into());
+    let mut stream = Lockstep::open(&mut client).await;
+    stream.send(open(&ids, false)).await.unwrap();
+    for k in 1..=3 {
+        let steps: Vec<_> = ids.iter().map(|id| step_request(id, k)).collect();
+        let answer = answered(stream.send(step(columns(&steps))).await.unwrap());
+        assert_eq!(u64s(&answer.durable_sequence), vec![k, k, k, 0]);
+    }
+}

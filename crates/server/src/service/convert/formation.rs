@@ -313,3 +313,114 @@ impl EstimateColumns {
         self.0
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A step of `rows` rows with every column whole, each number its index.
+    fn whole(rows: usize) -> proto::FormationStep {
+        let numbers = |width: usize| -> Vec<u8> {
+            (0..rows * width)
+                .flat_map(|i| (i as f64 + 0.5).to_le_bytes())
+                .collect()
+        };
+        proto::FormationStep {
+            sequence: (1..=rows as u64).flat_map(u64::to_le_bytes).collect(),
+            previous_sequence: Vec::new(),
+            dt: numbers(1),
+            attitude: numbers(3),
+            gyro: numbers(3),
+            airspeed: numbers(1),
+            reference: numbers(3),
+            reference_rates: Vec::new(),
+        }
+    }
+
+    fn columns(step: &mut proto::FormationStep) -> [(&'static str, bool, &mut Vec<u8>); 8] {
+        [
+            ("sequence", false, &mut step.sequence),
+            ("previous_sequence", true, &mut step.previous_sequence),
+            ("dt", false, &mut step.dt),
+            ("attitude", false, &mut step.attitude),
+            ("gyro", true, &mut step.gyro),
+            ("airspeed", true, &mut step.airspeed),
+            ("reference", false, &mut step.reference),
+            ("reference_rates", true, &mut step.reference_rates),
+        ]
+    }
+
+    #[test]
+    fn rows_read_each_column_in_row_order() {
+        let rows = formation_rows(&whole(3), 3).unwrap();
+        assert_eq!(rows.len(), 3);
+        assert_eq!(rows[2].sequence, 3);
+        assert_eq!(rows[2].previous_sequence, 0);
+        assert_eq!(rows[1].input.dt, 1.5);
+        assert_eq!(rows[1].input.attitude, Vector3::new(3.5, 4.5, 5.5));
+        assert_eq!(rows[2].input.gyro, Some(Vector3::new(6.5, 7.5, 8.5)));
+        assert_eq!(rows[0].input.reference_rates, None);
+    }
+
+    #[test]
+    fn a_column_of_any_wrong_length_is_named_and_an_empty_optional_one_is_absent() {
+        for rows in [1, 4] {
+            for target in 0..8 {
+                for len in [0, 1, 7, 8, 23, 24, 25, 8 * rows - 1, 24 * rows + 8] {
+                    let mut step = whole(rows);
+                    let (name, optional, expected) = {
+                        let mut all = columns(&mut step);
+                        let (name, optional, column) = &mut all[target];
+                        let width = if column.is_empty() {
+                            if matches!(*name, "previous_sequence") {
+                                1
+                            } else {
+                                3
+                            }
+                        } else {
+                            column.len() / (8 * rows)
+                        };
+                        column.resize(len, 0);
+                        (*name, *optional, 8 * width * rows)
+                    };
+                    let fine = len == expected || (len == 0 && optional);
+                    match formation_rows(&step, rows) {
+                        Ok(decoded) => {
+                            assert!(fine, "{name} of {len} bytes for {rows} rows was taken");
+                            assert_eq!(decoded.len(), rows);
+                        }
+                        Err(Error::InvalidArgument(violations)) => {
+                            assert!(!fine, "{name} of {len} bytes for {rows} rows was refused");
+                            let fields: Vec<_> =
+                                violations.iter().map(|v| v.field.as_str()).collect();
+                            assert_eq!(fields, [format!("step.{name}")]);
+                        }
+                        Err(other) => panic!("{other:?}"),
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn a_committed_answer_is_durable_to_each_stepped_rows_sequence() {
+        let mut answer = proto::FormationAnswer {
+            durable_sequence: [5u64, 0, 9]
+                .into_iter()
+                .flat_map(u64::to_le_bytes)
+                .collect(),
+            errors: vec![proto::FormationRowError {
+                row: 1,
+                error: None,
+            }],
+            ..Default::default()
+        };
+        formation_committed(&mut answer, &[7, 8, 3]);
+        let durable: Vec<u64> = answer
+            .durable_sequence
+            .chunks_exact(8)
+            .map(|c| u64::from_le_bytes(c.try_into().unwrap()))
+            .collect();
+        assert_eq!(durable, [7, 0, 9]);
+    }
+}
