@@ -15,7 +15,11 @@ unknown, an input out of range) is answered with its error in
 step. Sequence numbers are kept per row: each starts after the session's
 last accepted step (read at the open) and advances for every row that
 stepped, so a resent step after a reconnect is answered from the server's
-cache.
+cache. Each step also says the last sequence the client saw accepted
+(`previous_sequence`), so a server that came back behind (it lost steps
+it had answered) refuses those rows as BEHIND rather than stepping them
+from an older state; a formation does not re-send lost steps itself (a
+`Session` does).
 """
 
 from __future__ import annotations
@@ -193,7 +197,8 @@ class Formation:
         """Steps every row once. Vectors are (n, 3) arrays in SI units
         (attitude and reference in rad as roll, pitch, yaw; gyro in rad/s);
         `dt` and `airspeed` are one value or (n,). `sequence` defaults to
-        `next_sequence`. Row errors are in the answer's `errors`
+        `next_sequence`, `previous_sequence` to `next_sequence - 1` (each
+        row's last accepted step). Row errors are in the answer's `errors`
         (`raise_for_errors` raises the first); a message the server refuses
         whole raises."""
         n = len(self.session_ids)
@@ -206,11 +211,13 @@ class Formation:
             attitude=_column(attitude, n, 3, "attitude"),
             reference=_column(reference, n, 3, "reference"),
         )
-        if previous_sequence is not None:
+        if previous_sequence is None:
+            prev = self.next_sequence - np.uint64(1)
+        else:
             prev = np.asarray(previous_sequence, dtype=np.uint64)
             if prev.shape != (n,):
                 raise ValueError(f"previous_sequence must have shape ({n},), got {prev.shape}")
-            columns.previous_sequence = np.ascontiguousarray(prev, dtype=_U64).tobytes()
+        columns.previous_sequence = np.ascontiguousarray(prev, dtype=_U64).tobytes()
         if gyro is not None:
             columns.gyro = _column(gyro, n, 3, "gyro")
         if airspeed is not None:

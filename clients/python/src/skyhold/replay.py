@@ -20,8 +20,12 @@ from skyhold.v1 import control_service_pb2 as pb
 
 
 def is_behind(error: SkyholdError) -> bool:
-    """Whether `error` is a server saying the session is behind its client."""
-    return isinstance(error, FailedPrecondition) and "previous_sequence" in error.fields
+    """Whether `error` is a server saying the session is behind its client
+    (on `previous_sequence`, or an item's: `steps[3].previous_sequence`,
+    `rows[3].previous_sequence`)."""
+    return isinstance(error, FailedPrecondition) and any(
+        f == "previous_sequence" or f.endswith(".previous_sequence") for f in error.fields
+    )
 
 
 class ReplayLog:
