@@ -83,7 +83,7 @@ fn every_mode_writes_a_well_formed_record() {
         "closed",
         &[
             "--mode",
-            "echo,unary,stream,batch,memory",
+            "echo,unary,stream,batch,formation,memory",
             "--sessions",
             "4",
             "--streams",
@@ -109,13 +109,15 @@ fn every_mode_writes_a_well_formed_record() {
             "stream",
             "echo-batch",
             "batch",
+            "echo-formation",
+            "formation",
             "memory"
         ]
     );
-    for record in &records[..6] {
+    for record in &records[..8] {
         check_load_record(record, 0.0);
     }
-    for control in ["unary", "stream", "batch"] {
+    for control in ["unary", "stream", "batch", "formation"] {
         let record = records.iter().find(|r| r["mode"] == control).unwrap();
         assert_eq!(record["baseline"], format!("echo-{control}"));
         let ratio = &record["ratio_to_echo"];
@@ -130,7 +132,13 @@ fn every_mode_writes_a_well_formed_record() {
         2.0 * number(batch, "messages"),
         "two sessions per batch message"
     );
-    let memory = &records[6]["memory"];
+    let formation = records.iter().find(|r| r["mode"] == "formation").unwrap();
+    assert_eq!(
+        number(formation, "steps"),
+        2.0 * number(formation, "messages"),
+        "two sessions per formation message"
+    );
+    let memory = &records[8]["memory"];
     assert_eq!(number(memory, "sessions"), 4.0);
     assert!(number(memory, "rss_after_bytes") > 0.0 && number(memory, "rss_before_bytes") > 0.0);
 }

@@ -16,11 +16,11 @@ use super::CliResult;
 #[derive(clap::Args, Debug)]
 pub struct BenchArgs {
     /// Runs to do, comma-separated, one after another: unary, stream, batch,
-    /// echo (the echo twin of each of those, run just before it),
-    /// echo-unary, echo-stream, echo-batch, memory.
+    /// formation, echo (the echo twin of each of those, run just before it),
+    /// echo-unary, echo-stream, echo-batch, echo-formation, memory.
     #[arg(long, default_value = "echo,stream")]
     pub mode: String,
-    /// Sessions per run [default: 1; batch: --batch-size; memory: 100000].
+    /// Sessions per run [default: 1; batch, formation: --batch-size; memory: 100000].
     #[arg(long)]
     pub sessions: Option<usize>,
     /// Streams the stream mode spreads its sessions over [default: one per session].

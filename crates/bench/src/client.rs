@@ -12,13 +12,15 @@ use tonic::{Status, Streaming};
 
 use skyhold_proto::bench::v1::echo_service_client::EchoServiceClient;
 use skyhold_proto::bench::v1::{
-    EchoBatchRequest, EchoBatchStreamRequest, EchoBatchStreamResponse, EchoRequest,
-    EchoStreamRequest, EchoStreamResponse,
+    EchoBatchRequest, EchoBatchStreamRequest, EchoBatchStreamResponse, EchoFormationRequest,
+    EchoFormationResponse, EchoRequest, EchoStreamRequest, EchoStreamResponse,
 };
 use skyhold_proto::control_service_client::ControlServiceClient;
 use skyhold_proto::{
-    StepBatchRequest, StepBatchResponse, StepBatchStreamRequest, StepBatchStreamResponse,
-    StepRequest, StepResponse, StepStreamRequest, StepStreamResponse,
+    FormationAnswer, FormationOpen, FormationStep, StepBatchRequest, StepBatchResponse,
+    StepBatchStreamRequest, StepBatchStreamResponse, StepFormationRequest, StepFormationResponse,
+    StepRequest, StepResponse, StepStreamRequest, StepStreamResponse, step_formation_request,
+    step_formation_response,
 };
 
 /// Largest message either side accepts: a batch of 10,000 responses is ~4 MB.
@@ -143,6 +145,90 @@ impl Target {
             requests: tx,
             responses,
         })
+    }
+}
+
+impl Target {
+    /// Opens a formation stream of `ids` (without estimates, the commands
+    /// columns alone) and reads the open's answer.
+    pub async fn formation_stream(&mut self, ids: &[String]) -> Result<FormationStream, Status> {
+        let (tx, rx) = mpsc::channel::<StepFormationRequest>(STREAM_BUFFER);
+        let responses = match self {
+            Target::Control(client) => FormationResponses::Control(
+                client
+                    .step_formation(ReceiverStream::new(rx))
+                    .await?
+                    .into_inner(),
+            ),
+            Target::Echo(client) => {
+                let requests =
+                    ReceiverStream::new(rx).map(|step| EchoFormationRequest { step: Some(step) });
+                FormationResponses::Echo(client.echo_formation(requests).await?.into_inner())
+            }
+        };
+        let mut stream = FormationStream {
+            requests: tx,
+            responses,
+        };
+        let open = step_formation_request::Message::Open(FormationOpen {
+            session_ids: ids.to_vec(),
+            estimates: false,
+        });
+        match stream.exchange(open).await? {
+            step_formation_response::Message::Opened(opened)
+                if opened.errors.is_empty() && opened.last_sequence.len() == 8 * ids.len() =>
+            {
+                Ok(stream)
+            }
+            other => Err(Status::internal(format!(
+                "formation open answered {other:?}"
+            ))),
+        }
+    }
+}
+
+/// An open formation stream.
+pub struct FormationStream {
+    requests: mpsc::Sender<StepFormationRequest>,
+    responses: FormationResponses,
+}
+
+enum FormationResponses {
+    Control(Streaming<StepFormationResponse>),
+    Echo(Streaming<EchoFormationResponse>),
+}
+
+impl FormationStream {
+    async fn exchange(
+        &mut self,
+        message: step_formation_request::Message,
+    ) -> Result<step_formation_response::Message, Status> {
+        self.requests
+            .send(StepFormationRequest {
+                message: Some(message),
+            })
+            .await
+            .map_err(|_| Status::unavailable("formation stream closed"))?;
+        let response = match &mut self.responses {
+            FormationResponses::Control(stream) => stream.message().await?,
+            FormationResponses::Echo(stream) => stream.message().await?.and_then(|m| m.step),
+        };
+        response
+            .and_then(|m| m.message)
+            .ok_or_else(|| Status::unavailable("formation stream ended early"))
+    }
+
+    /// Sends one step of every row and waits for its answer.
+    pub async fn round_trip(&mut self, step: FormationStep) -> Result<FormationAnswer, Status> {
+        match self
+            .exchange(step_formation_request::Message::Step(step))
+            .await?
+        {
+            step_formation_response::Message::Step(answer) => Ok(answer),
+            other => Err(Status::internal(format!(
+                "a formation step answered {other:?}"
+            ))),
+        }
     }
 }
 

@@ -2,7 +2,9 @@
 //! canned `StepResponse` of the size the control service answers, with no
 //! control work. The templates are real responses taken from the control
 //! server in the same run, one per response view, so the bytes on the wire
-//! match whichever view a batch asks for.
+//! match whichever view a batch asks for. A formation is answered with
+//! columns of one record repeated: its columns have fixed widths, so the
+//! bytes are as many as the control service's.
 
 use std::pin::Pin;
 use std::sync::Arc;
@@ -13,18 +15,42 @@ use tonic::{Request, Response, Status, Streaming};
 use skyhold_proto::bench::v1::echo_service_server::EchoService;
 use skyhold_proto::bench::v1::{
     EchoBatchRequest, EchoBatchResponse, EchoBatchStreamRequest, EchoBatchStreamResponse,
-    EchoRequest, EchoResponse, EchoStreamRequest, EchoStreamResponse,
+    EchoFormationRequest, EchoFormationResponse, EchoRequest, EchoResponse, EchoStreamRequest,
+    EchoStreamResponse,
+};
+use skyhold_proto::{
+    FormationOpened, StepFormationResponse, step_formation_request, step_formation_response,
 };
 use skyhold_proto::{
     ResponseView, StepBatchRequest, StepBatchResponse, StepBatchResult, StepBatchStreamResponse,
     StepRequest, StepResponse, StepStreamResponse, step_batch_result, step_stream_response,
 };
+use skyhold_server::service::convert::{formation_answer, formation_rows, step_input};
+use skyhold_server::session::StepRecord;
 
-/// The control server's answer to the same step in each view.
-#[derive(Debug, Clone, Default)]
+/// The control server's answer to the same step in each view, and a step
+/// record for the formation's rows.
+#[derive(Debug, Clone)]
 pub struct Templates {
     pub full: StepResponse,
     pub commands: StepResponse,
+    pub formation: StepRecord,
+}
+
+/// A composite controller's record of `step`, durable when the control
+/// server keeps steps (its answers then carry a durable column).
+pub fn formation_record(step: &StepRequest, durable: bool) -> StepRecord {
+    use skyhold_control::{Controller, ControllerKind, preset};
+    let config = preset(ControllerKind::Composite, "default").expect("the default preset");
+    let mut controller = Controller::new(&config).expect("the default preset is valid");
+    let input = step_input(step).expect("a bench step converts");
+    StepRecord {
+        sequence: step.sequence,
+        step_index: step.sequence,
+        output: controller.step(&input).expect("a bench step is valid"),
+        compute_time_ns: 1234,
+        durable_sequence: durable.then_some(step.sequence),
+    }
 }
 
 /// Answers each step with the template of the view asked for, renamed to
@@ -66,6 +92,65 @@ impl Echo {
                     result: Some(step_batch_result::Result::Step(self.answer(step, view))),
                 })
                 .collect(),
+        })
+    }
+
+    /// One formation message: the open remembered, a step's columns decoded
+    /// as the control service does and answered with `rows` copies of the
+    /// template record. Without estimates only, as the bench runs it.
+    fn answer_formation(
+        &self,
+        rows: &mut Option<usize>,
+        item: Result<EchoFormationRequest, Status>,
+    ) -> Result<EchoFormationResponse, Status> {
+        use step_formation_request::Message as In;
+        use step_formation_response::Message as Out;
+        let message = item?
+            .step
+            .and_then(|s| s.message)
+            .ok_or_else(|| missing("step.message"))?;
+        let answer = match (message, *rows) {
+            (In::Open(open), None) => {
+                if open.estimates {
+                    return Err(Status::invalid_argument(
+                        "open.estimates: the echo floor answers formations without estimates",
+                    ));
+                }
+                *rows = Some(open.session_ids.len());
+                Out::Opened(FormationOpened {
+                    last_sequence: vec![0; 8 * open.session_ids.len()],
+                    errors: Vec::new(),
+                })
+            }
+            (In::Step(step), Some(n)) => {
+                let decoded = formation_rows(&step, n).map_err(Status::from)?;
+                let template = self.templates.formation;
+                let outcomes = decoded
+                    .iter()
+                    .map(|row| {
+                        Ok(StepRecord {
+                            sequence: row.sequence,
+                            step_index: row.sequence,
+                            ..template
+                        })
+                    })
+                    .collect();
+                Out::Step(formation_answer(
+                    outcomes,
+                    false,
+                    template.durable_sequence.is_some(),
+                ))
+            }
+            (In::Open(_), Some(_)) | (In::Step(_), None) => {
+                return Err(Status::invalid_argument(
+                    "open: a formation stream opens once, with its first message",
+                ));
+            }
+        };
+        Ok(EchoFormationResponse {
+            step: Some(StepFormationResponse {
+                message: Some(answer),
+            }),
         })
     }
 }
@@ -140,6 +225,20 @@ impl EchoService for Echo {
         });
         Ok(Response::new(Box::pin(responses)))
     }
+
+    type EchoFormationStream = Responses<EchoFormationResponse>;
+
+    async fn echo_formation(
+        &self,
+        request: Request<Streaming<EchoFormationRequest>>,
+    ) -> Result<Response<Self::EchoFormationStream>, Status> {
+        let echo = self.clone();
+        let mut rows = None;
+        let responses = request
+            .into_inner()
+            .map(move |item| echo.answer_formation(&mut rows, item));
+        Ok(Response::new(Box::pin(responses)))
+    }
 }
 
 #[cfg(test)]
@@ -158,12 +257,14 @@ mod tests {
             fault_observable: true,
             ..Default::default()
         };
+        let step = SessionFeed::new("bench-9".into(), 0.001, 0).next_step();
         Templates {
             full: StepResponse {
                 estimates: Some(Estimates::default()),
                 ..commands.clone()
             },
             commands,
+            formation: formation_record(&step, true),
         }
     }
 

@@ -72,7 +72,11 @@ impl BenchConfig {
         match (mode, self.sessions) {
             (_, Some(n)) => n.max(1),
             (Mode::Memory, None) => 100_000,
-            (Mode::Control(Form::Batch) | Mode::Echo(Form::Batch), None) => self.batch_size.max(1),
+            (
+                Mode::Control(Form::Batch | Form::Formation)
+                | Mode::Echo(Form::Batch | Form::Formation),
+                None,
+            ) => self.batch_size.max(1),
             (_, None) => 1,
         }
     }
@@ -216,6 +220,7 @@ async fn probe_responses(control: &Channel, config: &BenchConfig) -> Result<Temp
         last = feed.next_step();
         response = target.step(last.clone()).await?;
     }
+    let last_probe = last.clone();
     let commands = target
         .batch(StepBatchRequest {
             steps: vec![last],
@@ -231,7 +236,9 @@ async fn probe_responses(control: &Channel, config: &BenchConfig) -> Result<Temp
         }
         None => return Err("probe step: empty batch answer".into()),
     };
+    let durable = response.durable_sequence.is_some();
     Ok(Templates {
+        formation: echo::formation_record(&last_probe, durable),
         full: response,
         commands,
     })
@@ -256,7 +263,7 @@ async fn load_run(
     let streams = match form {
         Form::Stream => config.streams.unwrap_or(count).clamp(1, count),
         Form::Unary => count,
-        Form::Batch => count.div_ceil(config.batch_size.max(1)),
+        Form::Batch | Form::Formation => count.div_ceil(config.batch_size.max(1)),
     };
     let spec = LoadSpec {
         form,
@@ -264,10 +271,11 @@ async fn load_run(
         sessions: ids.clone(),
         streams,
         batch_size: config.batch_size,
-        view: if form == Form::Batch {
-            config.view
-        } else {
-            ResponseView::Full
+        // A formation answers the commands' columns alone.
+        view: match form {
+            Form::Batch => config.view,
+            Form::Formation => ResponseView::Commands,
+            Form::Unary | Form::Stream => ResponseView::Full,
         },
         rate_hz: config.rate_hz,
         dt: config.dt(),
@@ -303,10 +311,9 @@ async fn load_run(
         sessions: count,
         streams,
         connections: channels.len(),
-        batch_size: if form == Form::Batch {
-            config.batch_size
-        } else {
-            1
+        batch_size: match form {
+            Form::Batch | Form::Formation => config.batch_size,
+            Form::Unary | Form::Stream => 1,
         },
         view: view_name(spec.view).to_string(),
         rate_hz: config.rate_hz,

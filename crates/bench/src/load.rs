@@ -17,13 +17,13 @@ use tokio::sync::{mpsc, oneshot};
 use tonic::Status;
 use tonic::transport::Channel;
 
-use super::client::{BatchStream, Service, StepResponses, StepStream, Target};
+use super::client::{BatchStream, FormationStream, Service, StepResponses, StepStream, Target};
 use super::mode::Form;
 use super::pacer::{Pacer, Schedule};
-use super::workload::{BatchFeed, SessionFeed};
+use super::workload::{BatchFeed, FormationFeed, SessionFeed};
 use skyhold_proto::{
-    ResponseView, StepBatchResponse, StepResponse, StepStreamRequest, StepStreamResponse,
-    step_batch_result, step_stream_response,
+    FormationAnswer, ResponseView, StepBatchResponse, StepResponse, StepStreamRequest,
+    StepStreamResponse, step_batch_result, step_stream_response,
 };
 
 /// Highest latency the histograms hold, ns (larger values are clamped).
@@ -318,6 +318,42 @@ impl RoundTrip for BatchUnit {
     }
 }
 
+struct FormationUnit {
+    stream: FormationStream,
+    feed: FormationFeed,
+}
+
+/// Counts the rows of a formation answer: every column whole, the rows in
+/// `errors` failed.
+fn check_formation(answer: FormationAnswer, rows: usize) -> Answer {
+    if answer.command.len() != 24 * rows || answer.step_index.len() != 8 * rows {
+        return Answer {
+            steps: 0,
+            errors: rows as u64,
+            first_error: Some(format!(
+                "a formation of {rows} rows answered {} command bytes",
+                answer.command.len()
+            )),
+        };
+    }
+    let errors = answer.errors.len().min(rows);
+    Answer {
+        steps: (rows - errors) as u64,
+        errors: errors as u64,
+        first_error: answer.errors.first().map(|e| {
+            let error = e.error.clone().unwrap_or_default();
+            format!("row {}: error {}: {}", e.row, error.code, error.message)
+        }),
+    }
+}
+
+impl RoundTrip for FormationUnit {
+    async fn round_trip(&mut self) -> Result<Answer, Status> {
+        let answer = self.stream.round_trip(self.feed.next_step()).await?;
+        Ok(check_formation(answer, self.feed.len()))
+    }
+}
+
 /// Runs one unit until the window ends.
 async fn run_unit(
     mut unit: impl RoundTrip,
@@ -392,7 +428,7 @@ pub async fn drive(
     let feeds = SessionFeed::many(&spec.sessions, spec.dt);
     let units = match spec.form {
         Form::Unary | Form::Stream => feeds.len(),
-        Form::Batch => feeds.len().div_ceil(spec.batch_size.max(1)),
+        Form::Batch | Form::Formation => feeds.len().div_ceil(spec.batch_size.max(1)),
     };
     let start = Instant::now() + SETUP;
     let window = Window {
@@ -420,6 +456,7 @@ pub async fn drive(
         Form::Unary => launch.unary(feeds),
         Form::Stream => launch.streams(feeds, spec.streams).await?,
         Form::Batch => launch.batches(feeds, spec.batch_size, spec.view).await?,
+        Form::Formation => launch.formations(feeds, spec.batch_size).await?,
     };
     merge(tasks, spec.duration, window).await
 }
@@ -519,6 +556,26 @@ impl Launch<'_> {
                 view,
             };
             tasks.push(self.spawn(unit, g));
+        }
+        Ok(tasks)
+    }
+}
+
+impl Launch<'_> {
+    /// The sessions in formations of `size`, one formation stream each.
+    async fn formations(
+        &self,
+        feeds: Vec<SessionFeed>,
+        size: usize,
+    ) -> Result<Vec<UnitTask>, LoadError> {
+        let size = size.max(1);
+        let mut feeds = feeds.into_iter().peekable();
+        let mut tasks = Vec::new();
+        while feeds.peek().is_some() {
+            let g = tasks.len();
+            let feed = FormationFeed::new(feeds.by_ref().take(size).collect());
+            let stream = self.target(g).formation_stream(&feed.ids()).await?;
+            tasks.push(self.spawn(FormationUnit { stream, feed }, g));
         }
         Ok(tasks)
     }

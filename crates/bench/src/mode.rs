@@ -12,16 +12,19 @@ pub enum Form {
     Stream,
     /// `StepBatchStream`: one batch of `--batch-size` sessions per message.
     Batch,
+    /// `StepFormation`: `--batch-size` sessions per message, in columns.
+    Formation,
 }
 
 impl Form {
-    pub const ALL: [Form; 3] = [Form::Unary, Form::Stream, Form::Batch];
+    pub const ALL: [Form; 4] = [Form::Unary, Form::Stream, Form::Batch, Form::Formation];
 
     pub fn name(self) -> &'static str {
         match self {
             Form::Unary => "unary",
             Form::Stream => "stream",
             Form::Batch => "batch",
+            Form::Formation => "formation",
         }
     }
 }
@@ -58,7 +61,7 @@ impl fmt::Display for Mode {
 ///
 /// `echo` stands for the echo twin of every control form in the list, run
 /// just before that form so that both see the same machine state; alone it
-/// means all three echo forms. `echo-unary`, `echo-stream` and `echo-batch`
+/// means every echo form. `echo-unary`, `echo-stream`, `echo-batch` and `echo-formation`
 /// name one twin explicitly. A run named twice is done once.
 pub fn parse_modes(list: &str) -> Result<Vec<Mode>, String> {
     let mut tokens = Vec::new();
@@ -71,15 +74,17 @@ pub fn parse_modes(list: &str) -> Result<Vec<Mode>, String> {
             "unary" => Some(Mode::Control(Form::Unary)),
             "stream" => Some(Mode::Control(Form::Stream)),
             "batch" => Some(Mode::Control(Form::Batch)),
+            "formation" => Some(Mode::Control(Form::Formation)),
             "echo-unary" => Some(Mode::Echo(Form::Unary)),
             "echo-stream" => Some(Mode::Echo(Form::Stream)),
             "echo-batch" => Some(Mode::Echo(Form::Batch)),
+            "echo-formation" => Some(Mode::Echo(Form::Formation)),
             "memory" => Some(Mode::Memory),
             "echo" => None,
             other => {
                 return Err(format!(
-                    "--mode: unknown mode {other:?} (expected unary, stream, batch, echo, \
-                     echo-unary, echo-stream, echo-batch or memory)"
+                    "--mode: unknown mode {other:?} (expected unary, stream, batch, formation, \
+                     echo, echo-unary, echo-stream, echo-batch, echo-formation or memory)"
                 ));
             }
         };

@@ -157,7 +157,7 @@ pub fn table(records: &[Record]) -> String {
     let mut out = String::new();
     let _ = writeln!(
         out,
-        "{:<12} {:<8} {:>8} {:>7} {:>6} {:>9} {:>9} {:>9} {:>9} {:>9} {:>10} {:>7} {:>7} {:>10} {:>8} {:>9}",
+        "{:<14} {:<8} {:>8} {:>7} {:>6} {:>9} {:>9} {:>9} {:>9} {:>9} {:>10} {:>7} {:>7} {:>10} {:>8} {:>9}",
         "mode",
         "view",
         "sessions",
@@ -179,7 +179,7 @@ pub fn table(records: &[Record]) -> String {
         if let Some(m) = &r.memory {
             let _ = writeln!(
                 out,
-                "{:<12} {:<8} {:>8} RSS {:.1} MiB -> {:.1} MiB: {:.0} bytes per session (created in {:.1} s)",
+                "{:<14} {:<8} {:>8} RSS {:.1} MiB -> {:.1} MiB: {:.0} bytes per session (created in {:.1} s)",
                 r.mode,
                 r.view,
                 m.sessions,
@@ -203,7 +203,7 @@ pub fn table(records: &[Record]) -> String {
             });
         let _ = writeln!(
             out,
-            "{:<12} {:<8} {:>8} {:>7} {:>6} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>10.0} {:>7} {:>7} {:>10} {:>8} {:>9}",
+            "{:<14} {:<8} {:>8} {:>7} {:>6} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>10.0} {:>7} {:>7} {:>10} {:>8} {:>9}",
             r.mode,
             r.view,
             r.sessions,
@@ -226,7 +226,7 @@ pub fn table(records: &[Record]) -> String {
         if r.errors > 0 {
             let _ = writeln!(
                 out,
-                "{:<12} {} errors; first: {}",
+                "{:<14} {} errors; first: {}",
                 "",
                 r.errors,
                 r.first_error.as_deref().unwrap_or("?")

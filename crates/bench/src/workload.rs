@@ -2,7 +2,9 @@
 //! controllers do their normal work and the messages have their normal size
 //! (proto3 leaves zero fields out, so all-zero inputs would be smaller).
 
-use skyhold_proto::{Attitude, BodyRates, ResponseView, StepBatchRequest, StepRequest};
+use skyhold_proto::{
+    Attitude, BodyRates, FormationStep, ResponseView, StepBatchRequest, StepRequest,
+};
 
 /// Nominal step period in closed loop, s (a 1 kHz loop).
 pub const CLOSED_LOOP_DT: f64 = 0.001;
@@ -98,10 +100,15 @@ impl SessionFeed {
         self.sequence
     }
 
+    /// The next step's inputs, with the next sequence number.
+    fn next_row(&mut self) -> Row {
+        self.sequence += 1;
+        self.table[(self.offset + self.sequence as usize) % TABLE_LEN]
+    }
+
     /// The next step, with the next sequence number.
     pub fn next_step(&mut self) -> StepRequest {
-        self.sequence += 1;
-        let row = self.table[(self.offset + self.sequence as usize) % TABLE_LEN];
+        let row = self.next_row();
         StepRequest {
             session_id: self.id.clone(),
             sequence: self.sequence,
@@ -158,6 +165,67 @@ impl BatchFeed {
     }
 }
 
+/// A formation: the same sessions' steps, written as columns the way a
+/// client holding arrays would (no per-session message built).
+#[derive(Debug, Clone)]
+pub struct FormationFeed {
+    sessions: Vec<SessionFeed>,
+}
+
+impl FormationFeed {
+    pub fn new(sessions: Vec<SessionFeed>) -> Self {
+        Self { sessions }
+    }
+
+    pub fn ids(&self) -> Vec<String> {
+        self.sessions.iter().map(|s| s.id.clone()).collect()
+    }
+
+    pub fn len(&self) -> usize {
+        self.sessions.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.sessions.is_empty()
+    }
+
+    /// One step of every session, column by column.
+    pub fn next_step(&mut self) -> FormationStep {
+        let n = self.sessions.len();
+        let mut step = FormationStep {
+            sequence: Vec::with_capacity(8 * n),
+            previous_sequence: Vec::with_capacity(8 * n),
+            dt: Vec::with_capacity(8 * n),
+            attitude: Vec::with_capacity(24 * n),
+            gyro: Vec::with_capacity(24 * n),
+            airspeed: Vec::with_capacity(8 * n),
+            reference: Vec::with_capacity(24 * n),
+            reference_rates: Vec::new(),
+        };
+        let put = |column: &mut Vec<u8>, values: [f64; 3]| {
+            for v in values {
+                column.extend_from_slice(&v.to_le_bytes());
+            }
+        };
+        for session in &mut self.sessions {
+            let row = session.next_row();
+            step.sequence
+                .extend_from_slice(&session.sequence.to_le_bytes());
+            step.previous_sequence
+                .extend_from_slice(&(session.sequence - 1).to_le_bytes());
+            step.dt.extend_from_slice(&session.dt.to_le_bytes());
+            let a = row.attitude;
+            put(&mut step.attitude, [a.roll, a.pitch, a.yaw]);
+            let g = row.gyro;
+            put(&mut step.gyro, [g.p, g.q, g.r]);
+            step.airspeed.extend_from_slice(&row.airspeed.to_le_bytes());
+            let r = row.reference;
+            put(&mut step.reference, [r.roll, r.pitch, r.yaw]);
+        }
+        step
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -193,6 +261,30 @@ mod tests {
         assert_eq!(ids, ["s0", "s1", "s2"]);
         assert!(request.steps.iter().all(|s| s.sequence == 1));
         assert_eq!(request.view, ResponseView::Full as i32);
+    }
+
+    #[test]
+    fn a_formation_step_holds_the_batch_steps_in_columns() {
+        let ids: Vec<String> = (0..3).map(|i| format!("s{i}")).collect();
+        let batch = BatchFeed::new(SessionFeed::many(&ids, 0.01)).next_batch();
+        let step = FormationFeed::new(SessionFeed::many(&ids, 0.01)).next_step();
+        let f64s = |column: &[u8]| -> Vec<f64> {
+            column
+                .chunks_exact(8)
+                .map(|c| f64::from_le_bytes(c.try_into().unwrap()))
+                .collect()
+        };
+        let attitude: Vec<f64> = batch
+            .steps
+            .iter()
+            .flat_map(|s| {
+                let a = s.attitude.unwrap();
+                [a.roll, a.pitch, a.yaw]
+            })
+            .collect();
+        assert_eq!(f64s(&step.attitude), attitude);
+        assert_eq!(f64s(&step.dt), [0.01; 3]);
+        assert_eq!(step.sequence, [1u64; 3].map(u64::to_le_bytes).concat());
     }
 
     #[test]
