@@ -146,7 +146,12 @@ class Formation:
             route if route is not None else session_route(ids[0]),
             opening=(opening, self._read_open),
         )
-        self._lockstep.connect()
+        try:
+            self._lockstep.connect()
+        except BaseException:
+            # Nobody can close a formation that failed to open: stop its watchdog.
+            self._lockstep.close()
+            raise
 
     def __enter__(self) -> Formation:
         return self

@@ -2,6 +2,9 @@
 twin session answers, bit for bit; a bad or unknown row answers its own
 error and the others step; a malformed formation is refused whole."""
 
+import threading
+import time
+
 import grpc
 import numpy as np
 import pytest
@@ -79,11 +82,21 @@ def test_a_bad_or_unknown_row_answers_its_error_and_the_others_step(client, sess
     assert wing[2].get().last_sequence == 1
 
 
+def _watchdogs() -> int:
+    return sum(1 for t in threading.enumerate() if t.name == "skyhold-stream-watchdog")
+
+
 def test_a_malformed_formation_is_refused_whole(client, sessions):
     a = sessions("backstepping")
+    before = _watchdogs()
     with pytest.raises(skyhold.InvalidArgument) as refused:
         client.formation([a.session_id, a.session_id])
     assert [v.field for v in refused.value.field_violations] == ["open.session_ids[1]"]
+    # The refused formation leaves no thread behind.
+    deadline = time.monotonic() + 5
+    while _watchdogs() > before and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert _watchdogs() <= before
     with client.formation([a]) as formation:
         with pytest.raises(ValueError, match="attitude must have shape"):
             formation.step(0.01, np.zeros((2, 3)), np.zeros((1, 3)))
