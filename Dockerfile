@@ -1,13 +1,15 @@
-# skyhold server image: one stripped static binary on an empty base.
+# skyhold server image: the stripped release binary and the shared
+# libraries it loads (the C library and its loader, from the machine that
+# built it) on an empty base.
 #
-# Two ways to build it, both for the building machine's architecture
-# (x86_64 or aarch64, from the platform build arguments):
+# Two ways to build it, both for the building machine's architecture:
 #   docker build -t skyhold .
 #       compiles inside a Rust builder image (needs registry access);
 #   make image
-#       compiles the static binary on the host, strips it into
-#       target/image/<arch>/skyhold and copies it in, so that no image is
-#       pulled (podman on a machine with no registry access):
+#       takes the host's release build (the one the tests ran), lays it out
+#       with scripts/image_root.sh in target/image/<arch>/ and copies it in,
+#       so that no image is pulled (podman on a machine with no registry
+#       access):
 #       podman build --format docker --pull=never --target prebuilt -t skyhold .
 #   (`--format docker`: the OCI format has no HEALTHCHECK and podman would
 #   drop it.)
@@ -24,17 +26,10 @@
 ARG TARGETARCH
 
 FROM docker.io/library/rust:1.95-slim-bookworm AS builder
-ARG TARGETARCH
 WORKDIR /src
 COPY . .
-RUN case "${TARGETARCH:-$(dpkg --print-architecture)}" in \
-        amd64) triple=x86_64-unknown-linux-gnu ;; \
-        arm64) triple=aarch64-unknown-linux-gnu ;; \
-        *) echo "unsupported architecture ${TARGETARCH}" >&2; exit 1 ;; \
-    esac \
- && RUSTFLAGS="-C target-feature=+crt-static" \
-    cargo build --profile image --locked --target "$triple" --bin skyhold \
- && strip -o /skyhold "target/$triple/image/skyhold" \
+RUN cargo build --release --locked --bin skyhold \
+ && scripts/image_root.sh target/release/skyhold /root-fs \
  && mkdir /state
 
 # What every image is, whichever way its binary came.
@@ -51,15 +46,15 @@ HEALTHCHECK --interval=10s --timeout=3s --start-period=30s --retries=3 CMD ["/sk
 ENTRYPOINT ["/skyhold"]
 CMD ["serve"]
 
-# `make image`: the binary the host built and stripped (no pull).
+# `make image`: the root the host laid out from its release build (no pull).
 FROM runtime AS prebuilt
 ARG TARGETARCH
 COPY --chown=65534:65534 target/image/state/ /var/lib/skyhold/
 VOLUME /var/lib/skyhold
-COPY target/image/${TARGETARCH}/skyhold /skyhold
+COPY target/image/${TARGETARCH}/ /
 
 # The default: compiled in the builder stage.
 FROM runtime AS built
 COPY --from=builder --chown=65534:65534 /state/ /var/lib/skyhold/
 VOLUME /var/lib/skyhold
-COPY --from=builder /skyhold /skyhold
+COPY --from=builder /root-fs/ /

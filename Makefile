@@ -6,7 +6,7 @@
 #   make fuzz    run every fuzz target for FUZZ_SECONDS (default 300) each
 #   make soak    the soak: SOAK_SESSIONS streaming for SOAK_SECONDS (docs/reliability.md)
 #   make sweep   every JSBSim model of the wheel and the MuJoCo Aerosonde (docs/closed_loops.md)
-#   make image   the container image, from a static binary built here (podman, no pull)
+#   make image   the container image, from the release build here (podman, no pull)
 #   make test-container  the image run read-only as non-root, tested (docs/deployment.md)
 #   make test-cluster    three replicas behind nginx, a SIGKILL and a drain (docs/deployment.md)
 #
@@ -20,7 +20,7 @@ TOOLS := target/tools
 BUF_VERSION := 1.76.0
 BUF := $(TOOLS)/node_modules/.bin/buf
 
-.PHONY: all build test rust-test python-test test-cluster deploy-check ci fmt-check clippy python-lint check-layers check-features buf-lint buf-breaking serve bench fuzz fuzz-build fuzz-ci soak soak-ci sweep static image test-container
+.PHONY: all build test rust-test python-test test-cluster deploy-check ci fmt-check clippy python-lint check-layers check-features buf-lint buf-breaking serve bench fuzz fuzz-build fuzz-ci soak soak-ci sweep image test-container
 
 all: build
 
@@ -55,7 +55,17 @@ deploy-check:
 	$(MAKE) -C clients/python deps
 	.venv/bin/kubernetes-validate --strict --quiet deploy/kubernetes/*.yaml
 
-ci: fmt-check check-layers check-features buf-lint buf-breaking clippy python-lint deploy-check test test-cluster test-container fuzz-ci soak-ci
+# Each step in turn, with the time it took (the run must stay under 30
+# minutes on 2 cores; the times say where it goes).
+CI_STEPS := fmt-check check-layers check-features buf-lint buf-breaking clippy python-lint deploy-check rust-test python-test test-cluster test-container fuzz-ci soak-ci
+ci:
+	@begin=$$(date +%s); \
+	for step in $(CI_STEPS); do \
+		start=$$(date +%s); \
+		$(MAKE) --no-print-directory $$step || { echo "ci: $$step FAILED"; exit 1; }; \
+		echo "ci: $$step took $$(( $$(date +%s) - start )) s"; \
+	done; \
+	echo "ci: all steps passed in $$(( $$(date +%s) - begin )) s"
 
 fmt-check:
 	$(CARGO) fmt --all --check
@@ -109,22 +119,20 @@ buf-breaking: $(BUF)
 serve:
 	$(CARGO) run --release -- serve $(ARGS)
 
-# The image: a static binary for this machine's architecture (glibc's
-# crt-static, which needs an explicit --target so that build scripts and
-# proc macros stay dynamic), stripped, on an empty base. The one build CI
-# adds to the shared release build; `podman build` pulls nothing.
-HOST_TRIPLE := $(shell rustc -vV 2>/dev/null | sed -n 's/^host: //p')
+# The image: the release binary the tests ran (`cargo build --release`
+# reuses the test build, `make check-features`), stripped, with the shared
+# libraries it loads (scripts/image_root.sh), on an empty base, for this
+# machine's architecture. CI builds nothing for it; `podman build` pulls
+# nothing.
 # The platform's architecture as container engines name it (TARGETARCH).
 IMAGE_ARCH := $(subst aarch64,arm64,$(subst x86_64,amd64,$(shell uname -m)))
-STATIC_BIN := target/$(HOST_TRIPLE)/image/skyhold
+RELEASE_BIN := target/release/skyhold
 IMAGE ?= localhost/skyhold:latest
 
-static:
-	RUSTFLAGS="-C target-feature=+crt-static" $(CARGO) build --profile image --locked --target $(HOST_TRIPLE) --bin skyhold
-
-image: static
-	mkdir -p target/image/$(IMAGE_ARCH) target/image/state
-	strip -o target/image/$(IMAGE_ARCH)/skyhold $(STATIC_BIN)
+image:
+	$(CARGO) build --release --locked --bin skyhold
+	scripts/image_root.sh $(RELEASE_BIN) target/image/$(IMAGE_ARCH)
+	mkdir -p target/image/state
 	podman build --format docker --pull=never --target prebuilt \
 		--build-arg TARGETARCH=$(IMAGE_ARCH) -t $(IMAGE) .
 
@@ -132,7 +140,7 @@ image: static
 # a state volume, healthy, the Python compliance suite against it, a metrics
 # scrape, SIGKILL mid-stream and a resume bit for bit, a clean `podman stop`.
 test-container: image
-	SKYHOLD_BIN=$(CURDIR)/$(STATIC_BIN) scripts/test_container.sh $(IMAGE)
+	SKYHOLD_BIN=$(CURDIR)/$(RELEASE_BIN) scripts/test_container.sh $(IMAGE)
 
 # BENCH_DURATION=2 or BENCH_ONLY="stream batch" to narrow it.
 bench:

@@ -13,7 +13,7 @@
 #      the client replaying what was not committed);
 #   6. `podman stop` exits 0 before the stop timeout (no SIGKILL needed).
 # Usage: scripts/test_container.sh IMAGE   (SKYHOLD_BIN: a skyhold binary for
-# the resume check's twin server; default the image's own static binary).
+# the resume check's twin server; default the binary inside the image).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -44,8 +44,8 @@ ADDR=127.0.0.1:$GRPC_PORT
 
 size=$(podman image inspect --format '{{.Size}}' "$IMAGE")
 echo "test-container: image $IMAGE, $((size / 1000)) kB"
-if ((size > 15000000)); then
-    echo "test-container: the image is over 15 MB" >&2
+if ((size > 22000000)); then
+    echo "test-container: the image is over 22 MB" >&2
     exit 1
 fi
 health=$(podman image inspect --format '{{json .HealthCheck}}' "$IMAGE")

@@ -14,4 +14,4 @@ pub mod transport;
 
 pub use auth::{Authenticator, TokenTable, caller_of};
 pub use control_service::ControlService;
-pub use server::{Listeners, ServeError, serve, shutdown_signal};
+pub use server::{Listeners, ServeError, Serving, serve, shutdown_signal};

@@ -2,6 +2,7 @@
 //! tokens, telemetry, gzip and a graceful shutdown.
 
 use std::future::Future;
+use std::pin::Pin;
 use std::sync::Arc;
 
 use tokio::net::TcpListener;
@@ -46,16 +47,42 @@ impl From<TcpListener> for Listeners {
 
 /// Serves on `listeners` until `shutdown` completes, then drains: health goes
 /// NOT_SERVING, no new connection or stream is accepted, open streams may
-/// finish within the grace period, and the function returns `Ok`.
-pub async fn serve(
+/// finish within the grace period, and the future is `Ok`.
+pub fn serve(
     options: ServerOptions,
     listeners: impl Into<Listeners>,
-    shutdown: impl Future<Output = ()>,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+) -> Serving {
+    serving(options, listeners.into(), Box::pin(shutdown))
+}
+
+/// The server as a boxed future. The whole server stack (tonic's, hyper's
+/// and tower's generics, and the drop glue of every state the server can be
+/// in) is compiled once, here, behind the box: a concrete future returned to
+/// the crates that start a server would be compiled again in every one of
+/// them, since release builds share no generic instances across crates
+/// (about a minute of CPU per test binary on 2 cores).
+pub type Serving = Pin<Box<dyn Future<Output = Result<(), ServeError>> + Send>>;
+
+// Never inlined: that would take the concrete future into the caller's crate.
+#[inline(never)]
+fn serving(
+    options: ServerOptions,
+    listeners: Listeners,
+    shutdown: Pin<Box<dyn Future<Output = ()> + Send>>,
+) -> Serving {
+    Box::pin(serve_until(options, listeners, shutdown))
+}
+
+async fn serve_until(
+    options: ServerOptions,
+    listeners: Listeners,
+    shutdown: Pin<Box<dyn Future<Output = ()> + Send>>,
 ) -> Result<(), ServeError> {
     let Listeners {
         grpc: listener,
         metrics: metrics_listener,
-    } = listeners.into();
+    } = listeners;
     let files = transport::raise_to_hard_limit();
     let max_connections = transport::connection_budget(options.max_connections, files);
     if max_connections < options.max_connections {
