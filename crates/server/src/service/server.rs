@@ -61,7 +61,8 @@ pub fn serve(
 /// in) is compiled once, here, behind the box: a concrete future returned to
 /// the crates that start a server would be compiled again in every one of
 /// them, since release builds share no generic instances across crates
-/// (about a minute of CPU per test binary on 2 cores).
+/// (measured on the `hardening_open_files` test binary: 66 s of CPU to
+/// compile it before, 39 s after).
 pub type Serving = Pin<Box<dyn Future<Output = Result<(), ServeError>> + Send>>;
 
 // Never inlined: that would take the concrete future into the caller's crate.
