@@ -55,17 +55,13 @@ deploy-check:
 	$(MAKE) -C clients/python deps
 	.venv/bin/kubernetes-validate --strict --quiet deploy/kubernetes/*.yaml
 
-# Each step in turn, with the time it took (the run must stay under 30
-# minutes on 2 cores; the times say where it goes).
-CI_STEPS := fmt-check check-layers check-features buf-lint buf-breaking clippy python-lint deploy-check rust-test python-test test-cluster test-container fuzz-ci soak-ci
+# Each step in turn, with its time, and the fuzz build beside them at low
+# priority (scripts/ci.sh). clippy comes after the test build: it reuses
+# that build's proc macros and build-script runs (same profile), and only
+# checks the crates themselves.
+CI_STEPS := fmt-check check-layers check-features buf-lint buf-breaking python-lint deploy-check rust-test clippy python-test test-cluster test-container fuzz-ci soak-ci
 ci:
-	@begin=$$(date +%s); \
-	for step in $(CI_STEPS); do \
-		start=$$(date +%s); \
-		$(MAKE) --no-print-directory $$step || { echo "ci: $$step FAILED"; exit 1; }; \
-		echo "ci: $$step took $$(( $$(date +%s) - start )) s"; \
-	done; \
-	echo "ci: all steps passed in $$(( $$(date +%s) - begin )) s"
+	@MAKE="$(MAKE)" scripts/ci.sh $(CI_STEPS)
 
 fmt-check:
 	$(CARGO) fmt --all --check

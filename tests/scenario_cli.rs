@@ -265,3 +265,66 @@ fn a_file_error_names_the_file() {
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert!(stderr.contains(file.to_str().unwrap()), "{stderr}");
 }
+
+/// The runs fly on all cores; gathered in order, their files are the same
+/// as those of one run after another on a single thread, but for the step
+/// times measured on the way.
+#[test]
+fn the_output_does_not_depend_on_the_number_of_threads() {
+    fn without_timing(value: &mut serde_json::Value) {
+        match value {
+            serde_json::Value::Object(map) => {
+                map.remove("mean_step_time_us");
+                map.remove("command");
+                map.values_mut().for_each(without_timing);
+            }
+            serde_json::Value::Array(items) => items.iter_mut().for_each(without_timing),
+            _ => {}
+        }
+    }
+    let dir = scratch("threads");
+    let files = |threads: &str| {
+        let out = dir.join(threads);
+        let o = Command::new(env!("CARGO_BIN_EXE_skyhold"))
+            .env("RAYON_NUM_THREADS", threads)
+            .args([
+                "simulate",
+                "--controller",
+                "all",
+                "--seeds",
+                "3",
+                "--duration",
+                "2",
+            ])
+            .args(["--no-plots", "--out", out.to_str().unwrap()])
+            .output()
+            .expect("the binary runs");
+        let mut summary = summary_of(&o, &out);
+        without_timing(&mut summary);
+        let csv = std::fs::read_to_string(out.join("trace.csv")).unwrap();
+        let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+        let timed = header.iter().position(|&c| c == "step_time_ns").unwrap();
+        let trace: Vec<Vec<String>> = csv
+            .lines()
+            .map(|line| {
+                let mut cells: Vec<String> = line.split(',').map(str::to_owned).collect();
+                cells.remove(timed);
+                cells
+            })
+            .collect();
+        let stdout = String::from_utf8_lossy(&o.stdout);
+        let table: Vec<String> = stdout
+            .lines()
+            .filter(|l| !l.starts_with("wrote"))
+            .map(str::to_owned)
+            .collect();
+        (summary, trace, table)
+    };
+    let (one, all) = (files("1"), files("4"));
+    assert_eq!(one.0["seeds"].as_array().unwrap().len(), 3);
+    assert!(one.0["controllers"]["composite"]["clean"].is_object());
+    assert!(one.0 == all.0, "summary.json differs");
+    assert!(one.1.len() > 100);
+    assert!(one.1 == all.1, "trace.csv differs");
+    assert_eq!(one.2, all.2, "the tables differ");
+}

@@ -14,6 +14,7 @@ use std::io::{BufWriter, IsTerminal};
 use std::path::{Path, PathBuf};
 
 use indicatif::{ProgressBar, ProgressStyle};
+use rayon::prelude::*;
 use serde_json::json;
 
 use skyhold_control::{ControllerConfig, ControllerKind, YawMode, preset};
@@ -199,40 +200,49 @@ pub fn run(args: SimulateArgs) -> CliResult {
         clean.fault.enabled = false;
         clean
     });
-    let runs_per_config = seeds.len() * if clean.is_some() { 2 } else { 1 };
+    // Every run is independent: all of them, over every controller, seed
+    // and drift setting, are flown on all cores at once and gathered back
+    // in order, so the output is the same as one run after another.
+    let scenarios: Vec<&Scenario> = std::iter::once(&scenario).chain(&clean).collect();
+    let (n_scenarios, n_seeds) = (scenarios.len(), seeds.len());
+    let jobs: Vec<(usize, usize, usize)> = (0..configs.len())
+        .flat_map(|c| (0..n_scenarios).flat_map(move |s| (0..n_seeds).map(move |i| (c, s, i))))
+        .collect();
 
     let bar = if std::io::stdout().is_terminal() {
-        ProgressBar::new((configs.len() * runs_per_config) as u64)
+        ProgressBar::new(jobs.len() as u64)
     } else {
         ProgressBar::hidden()
     };
     bar.set_style(
-        ProgressStyle::with_template("{bar:40} {pos}/{len} runs {msg}").expect("static template"),
+        ProgressStyle::with_template("{bar:40} {pos}/{len} runs").expect("static template"),
     );
+    // Only the first seed's trace (with the drift) is plotted; the others
+    // are dropped as soon as their run ends, so memory stays that of one
+    // trace per controller and core.
+    let results = jobs
+        .par_iter()
+        .map(|&(c, s, i)| {
+            let result = sim::run(scenarios[s], &configs[c], &airframe, seeds[i])?;
+            bar.inc(1);
+            Ok((result.summary, (s == 0 && i == 0).then_some(result.trace)))
+        })
+        .collect::<skyhold_control::Result<Vec<_>>>()?;
     let mut traces = Vec::new();
     let mut per_controller: Vec<(String, Vec<Summary>)> = Vec::new();
     let mut clean_worst: Vec<Option<Summary>> = Vec::new();
+    let mut results = results.into_iter();
     for config in &configs {
-        let label = config.kind().name();
-        bar.set_message(label);
         let mut summaries = Vec::new();
-        for (i, &seed) in seeds.iter().enumerate() {
-            let result = sim::run(&scenario, config, &airframe, seed)?;
-            summaries.push(result.summary);
-            if i == 0 {
-                traces.push(result.trace);
-            }
-            bar.inc(1);
+        for (summary, trace) in results.by_ref().take(n_seeds) {
+            summaries.push(summary);
+            traces.extend(trace);
         }
-        per_controller.push((label.to_string(), summaries));
-        let mut clean_runs = Vec::new();
-        if let Some(clean) = &clean {
-            bar.set_message(format!("{label}, no drift"));
-            for &seed in &seeds {
-                clean_runs.push(sim::run(clean, config, &airframe, seed)?.summary);
-                bar.inc(1);
-            }
-        }
+        per_controller.push((config.kind().name().to_string(), summaries));
+        let clean_runs: Vec<Summary> = (results.by_ref())
+            .take((n_scenarios - 1) * n_seeds)
+            .map(|(summary, _)| summary)
+            .collect();
         clean_worst.push(Summary::worst(&clean_runs));
     }
     bar.finish_and_clear();
