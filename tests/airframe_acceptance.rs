@@ -1,4 +1,4 @@
-//! Issue 9's acceptance on the paper scenario, over the airframes of
+//! The any-airframe acceptance on the paper scenario, over the airframes of
 //! `airframes/` (a third to five times the Aerosonde's authority per axis, a
 //! strong rudder-to-roll coupling, a flying wing with a small rudder), each
 //! flown in every yaw mode whose reference its surfaces can hold

@@ -1,4 +1,4 @@
-//! Issue 2's acceptance on the `paper` scenario, over 8 noise seeds, with the
+//! The acceptance of the `paper` scenario, over 8 noise seeds, with the
 //! shipped `default` composite preset and a rate gyro:
 //! - tracking error at most 0.5 deg on every axis for t in [5, 20] s;
 //! - observer attitude error at most 0.5 deg at t = 2 s;
@@ -10,11 +10,11 @@
 //!   `cascade` on the same run.
 //!
 //! Without a gyro: the run completes, the aircraft is never lost and the
-//! fault is reported unobservable. Issue 2 also asked for the tracking error
+//! fault is reported unobservable. The acceptance also asks for the tracking error
 //! to stay within the drift plus 0.6 deg: the first release met it (0.50 deg)
 //! with its surfaces reversing 64 times a second; the gains derived for a G
-//! error of 3x (issue 9) measure 0.68 deg with 50 reversals a second, and
-//! issue 9 counts either as a failure (chattering) whatever the error. The
+//! error of 3x measure 0.68 deg with 50 reversals a second, and the
+//! chatter rule counts either as a failure whatever the error. The
 //! bound here is `NO_GYRO_ERROR_BEYOND_DRIFT`, a regression bound on the
 //! measured value (docs/scenario.md, docs/controller.md "No gyro"). The
 //! `paper` preset (Table 2) flies and its numbers are printed as they are.

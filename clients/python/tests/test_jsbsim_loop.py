@@ -33,8 +33,8 @@ AIRCRAFT = {"c172x": [], "minisgs": ["--airspeed", "30"]}
 
 # Composite controller, seed 1: measured RMS tracking error (roll, pitch, yaw)
 # c172x 0.38, 0.39, 0.60 deg; minisgs 2.90, 1.30, 4.73 deg. The bounds leave
-# ~3x for platform differences. See docs/closed_loops.md. (Before issue 9 the
-# composite measured 0.09, 0.08, 0.07 and 0.19, 0.06, 0.21 deg with its
+# ~3x for platform differences. See docs/closed_loops.md. (Before the gains were
+# derived from bandwidths, the composite measured 0.09, 0.08, 0.07 and 0.19, 0.06, 0.21 deg with its
 # surfaces reversing 11-19 and 19-30 times a second: chattering.)
 COMPOSITE_RMS_BOUND_DEG = {
     "c172x": (1.2, 1.2, 1.8),

@@ -146,9 +146,7 @@ impl Target {
             responses,
         })
     }
-}
 
-impl Target {
     /// Opens a formation stream of `ids` (without estimates, the commands
     /// columns alone) and reads the open's answer.
     pub async fn formation_stream(&mut self, ids: &[String]) -> Result<FormationStream, Status> {

@@ -543,42 +543,44 @@ impl Launch<'_> {
         size: usize,
         view: ResponseView,
     ) -> Result<Vec<UnitTask>, LoadError> {
-        let size = size.max(1);
-        let mut feeds = feeds.into_iter().peekable();
         let mut tasks = Vec::new();
-        while feeds.peek().is_some() {
-            let g = tasks.len();
-            let group = BatchFeed::new(feeds.by_ref().take(size).collect()).with_view(view);
+        for (g, group) in groups(feeds, size).enumerate() {
             let stream = self.target(g).batch_stream().await?;
             let unit = BatchUnit {
                 stream,
-                feed: group,
+                feed: BatchFeed::new(group).with_view(view),
                 view,
             };
             tasks.push(self.spawn(unit, g));
         }
         Ok(tasks)
     }
-}
 
-impl Launch<'_> {
     /// The sessions in formations of `size`, one formation stream each.
     async fn formations(
         &self,
         feeds: Vec<SessionFeed>,
         size: usize,
     ) -> Result<Vec<UnitTask>, LoadError> {
-        let size = size.max(1);
-        let mut feeds = feeds.into_iter().peekable();
         let mut tasks = Vec::new();
-        while feeds.peek().is_some() {
-            let g = tasks.len();
-            let feed = FormationFeed::new(feeds.by_ref().take(size).collect());
+        for (g, group) in groups(feeds, size).enumerate() {
+            let feed = FormationFeed::new(group);
             let stream = self.target(g).formation_stream(&feed.ids()).await?;
             tasks.push(self.spawn(FormationUnit { stream, feed }, g));
         }
         Ok(tasks)
     }
+}
+
+/// The feeds in consecutive groups of `size` (at least one), the last one
+/// holding what is left.
+fn groups(feeds: Vec<SessionFeed>, size: usize) -> impl Iterator<Item = Vec<SessionFeed>> {
+    let size = size.max(1);
+    let mut feeds = feeds.into_iter().peekable();
+    std::iter::from_fn(move || {
+        feeds.peek()?;
+        Some(feeds.by_ref().take(size).collect())
+    })
 }
 
 /// Waits for every unit and merges their tallies into one outcome.

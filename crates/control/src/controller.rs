@@ -2,9 +2,9 @@
 //!
 //! Each variant carries its own configuration type next to its state, so a
 //! controller can never pair a composite state with a cascade configuration.
-//! Every step validates its input first, computes on a copy of the state and
-//! commits it only if every output is finite, so an error leaves the state
-//! bit-for-bit unchanged. No randomness, no clock: identical inputs give
+//! Every step validates its input first and keeps its new state only if
+//! every output is finite, so an error leaves the state bit-for-bit
+//! unchanged. No randomness, no clock: identical inputs give
 //! identical outputs. The whole controller is serde-serialisable for snapshots.
 
 use serde::{Deserialize, Serialize};
@@ -48,16 +48,39 @@ impl<L: Law> Instance<L> {
         self.state = L::initial(&self.config);
     }
 
-    /// Runs the law on a copy of the state and commits it only if the
-    /// output is finite.
+    /// Runs the law on the state in place, with a copy to fall back on:
+    /// a non-finite output, or a panic inside the law, puts the copy back.
+    /// (One 4 KB copy per step for the composite; stepping a copy and
+    /// writing it back took two.)
     fn step(&mut self, input: &StepInput) -> Result<StepOutput> {
-        let mut next = self.state;
-        let out = next.advance(&self.config, input);
+        let mut step = Rollback {
+            saved: self.state,
+            slot: &mut self.state,
+            keep: false,
+        };
+        let out = step.slot.advance(&self.config, input);
         if !out.is_finite() {
             return Err(Error::NonFiniteState);
         }
-        self.state = next;
+        step.keep = true;
         Ok(out)
+    }
+}
+
+/// The state before a step, written back when dropped unless the step is
+/// kept: on an error return and while unwinding from a panic alike, so a
+/// session that panicked keeps (and checkpoints) its last good state.
+struct Rollback<'a, L: Copy> {
+    saved: L,
+    slot: &'a mut L,
+    keep: bool,
+}
+
+impl<L: Copy> Drop for Rollback<'_, L> {
+    fn drop(&mut self) {
+        if !self.keep {
+            *self.slot = self.saved;
+        }
     }
 }
 
@@ -138,5 +161,65 @@ impl Controller {
             Controller::Cascade(c) => c.step(input),
             Controller::Indi(c) => c.step(input),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use nalgebra::Vector3;
+
+    use super::*;
+    use crate::{ControllerKind, preset};
+
+    /// A law that counts its steps, answers `answer` (non-finite when
+    /// dt > 0.25 s) and panics when dt > 0.5 s, after changing its state.
+    #[derive(Debug, Clone, Copy, PartialEq)]
+    struct Counting {
+        steps: u64,
+    }
+
+    impl Law for Counting {
+        type Config = StepOutput;
+        fn initial(_: &StepOutput) -> Self {
+            Counting { steps: 0 }
+        }
+        fn advance(&mut self, answer: &StepOutput, input: &StepInput) -> StepOutput {
+            self.steps += 1;
+            assert!(input.dt <= 0.5, "the law panics");
+            let mut out = *answer;
+            if input.dt > 0.25 {
+                out.command.x = f64::NAN;
+            }
+            out
+        }
+    }
+
+    fn input(dt: f64) -> StepInput {
+        StepInput {
+            dt,
+            attitude: Vector3::zeros(),
+            gyro: Some(Vector3::zeros()),
+            airspeed: None,
+            reference: Vector3::zeros(),
+            reference_rates: None,
+        }
+    }
+
+    #[test]
+    fn a_failed_or_panicking_step_leaves_the_state_as_it_was() {
+        let mut composite =
+            Controller::new(&preset(ControllerKind::Composite, "default").unwrap()).unwrap();
+        let answer = composite.step(&input(0.01)).unwrap();
+        let mut law = Instance::<Counting>::new(answer);
+        law.step(&input(0.01)).unwrap();
+        assert_eq!(law.state.steps, 1);
+        assert!(matches!(law.step(&input(0.3)), Err(Error::NonFiniteState)));
+        assert_eq!(law.state.steps, 1);
+        let panicked =
+            std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| law.step(&input(0.6))));
+        assert!(panicked.is_err());
+        assert_eq!(law.state.steps, 1);
+        law.step(&input(0.01)).unwrap();
+        assert_eq!(law.state.steps, 2);
     }
 }
