@@ -11,6 +11,9 @@
 //!
 //! Validation of the result is `Controller::new`'s, once.
 
+use std::collections::HashMap;
+use std::sync::{LazyLock, Mutex, PoisonError};
+
 use skyhold_control::{AirframeModel, ControllerConfig, ControllerKind, Error, FieldViolation};
 
 fn violations(err: Error, prefix: &str) -> Vec<FieldViolation> {
@@ -48,11 +51,81 @@ pub fn resolve(
     }
     found.extend(overrides(&mut config));
     if found.is_empty() {
-        let natural = airframe.map(AirframeModel::natural_dynamics);
-        match config.derive_gains(natural.as_ref()) {
+        match derive_gains(&mut config, airframe) {
             Ok(()) => found.extend(overrides(&mut config)),
             Err(err) => found.extend(violations(err, &prefix)),
         }
     }
     (Some(config), found)
+}
+
+/// Most configurations derived since the start that are kept; past it the
+/// memo starts again (a few KB each).
+const DERIVED_CAPACITY: usize = 256;
+
+/// `ControllerConfig::derive_gains`, remembered per configuration and
+/// airframe. The derivation checks every loop's discrete stability over
+/// the G error it is tuned for, eigenvalues of many small matrices: about
+/// 3 ms of CPU, where the rest of a create takes microseconds. It is a pure
+/// function of those two, and a swarm creates its sessions from a handful
+/// of them, so each is derived once. The key is their CBOR bytes (floats
+/// encoded without loss); failed derivations are not kept.
+fn derive_gains(
+    config: &mut ControllerConfig,
+    airframe: Option<&AirframeModel>,
+) -> Result<(), Error> {
+    static DERIVED: LazyLock<Mutex<HashMap<Vec<u8>, ControllerConfig>>> =
+        LazyLock::new(Default::default);
+    let mut key = Vec::new();
+    ciborium::into_writer(&(&*config, airframe), &mut key).expect("a configuration always encodes");
+    let memo = || DERIVED.lock().unwrap_or_else(PoisonError::into_inner);
+    if let Some(derived) = memo().get(&key) {
+        *config = derived.clone();
+        return Ok(());
+    }
+    let natural = airframe.map(AirframeModel::natural_dynamics);
+    config.derive_gains(natural.as_ref())?;
+    let mut memo = memo();
+    if memo.len() >= DERIVED_CAPACITY {
+        memo.clear();
+    }
+    memo.insert(key, config.clone());
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// What `resolve` does without the memo.
+    fn derived_afresh(kind: ControllerKind, airframe: Option<&AirframeModel>) -> ControllerConfig {
+        let mut config = skyhold_control::preset(kind, "").unwrap();
+        if let Some(model) = airframe {
+            config.for_airframe(model).unwrap();
+        }
+        let natural = airframe.map(AirframeModel::natural_dynamics);
+        config.derive_gains(natural.as_ref()).unwrap();
+        config
+    }
+
+    #[test]
+    fn remembered_gains_are_the_derived_ones() {
+        let heavy = {
+            let mut model = AirframeModel::aerosonde();
+            model.inertia.jx *= 3.0;
+            model.inertia.jy *= 3.0;
+            model.inertia.jz *= 3.0;
+            model
+        };
+        for kind in ControllerKind::ALL {
+            for airframe in [None, Some(AirframeModel::aerosonde()), Some(heavy.clone())] {
+                let fresh = derived_afresh(kind, airframe.as_ref());
+                for _ in 0..2 {
+                    let (config, found) = resolve(kind, "", airframe.as_ref(), |_| Vec::new());
+                    assert!(found.is_empty(), "{kind}: {found:?}");
+                    assert_eq!(config.as_ref(), Some(&fresh), "{kind}");
+                }
+            }
+        }
+    }
 }
