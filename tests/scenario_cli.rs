@@ -305,7 +305,6 @@ fn the_output_does_not_depend_on_the_number_of_threads() {
         match value {
             serde_json::Value::Object(map) => {
                 map.remove("mean_step_time_us");
-                map.remove("command");
                 map.values_mut().for_each(without_timing);
             }
             serde_json::Value::Array(items) => items.iter_mut().for_each(without_timing),
@@ -331,6 +330,8 @@ fn the_output_does_not_depend_on_the_number_of_threads() {
             .expect("the binary runs");
         let mut summary = summary_of(&o, &out);
         without_timing(&mut summary);
+        // The command line, which names this run's own `--out`.
+        summary.as_object_mut().unwrap().remove("command");
         let csv = std::fs::read_to_string(out.join("trace.csv")).unwrap();
         let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
         let timed = header.iter().position(|&c| c == "step_time_ns").unwrap();
