@@ -60,7 +60,7 @@ const KNOWN: &[(&str, &str)] = &[
     ),
     (
         "no gyro aerosonde_fast track",
-        "roll error minus drift 16 deg (the 20 deg bank beyond the clipped sensor), and it chatters",
+        "as without a gyro in track (0.98 deg)",
     ),
     (
         "no gyro aerosonde_fast coordinated",

@@ -62,16 +62,14 @@ KNOWN = {
     ("minisgs", True): "chatters: aileron 5.8 reversals/s",
     ("sgs126", True): "chatters, 44% saturated (the cascade fares worse: RMS 34 deg)",
     ("f16", True): "RMS 6.2 > cascade 5.5 deg, 62% saturated",
-    ("DHC6", False): "lost at 15.0 s (roll error 45 deg) where both baselines fly",
     ("J3Cub", False): "chatters",
     ("c172p", False): "chatters",
     ("SGS", False): "chatters",
     ("minisgs", False): "chatters",
     ("sgs126", False): "chatters",
-    ("sgs233", False): "chatters",
     ("OV10", False): "RMS 3.73 > cascade 3.58 deg",
-    ("f16", False): "RMS 9.8 > cascade 5.9 deg",
-    (jsbsim_sweep.MUJOCO, False): "RMS 7.0 > cascade 6.4 deg",
+    ("f16", False): "RMS 9.4 > cascade 5.9 deg",
+    (jsbsim_sweep.MUJOCO, False): "RMS 6.9 > cascade 6.4 deg",
 }
 FLOWN = MODELS if FULL else CI_MODELS
 

@@ -2,9 +2,9 @@
 //!
 //!     y_c   = y - s_hat
 //!     ytil  = wrap(y_c - x1_hat) on channels in range; on a clipped channel
-//!             only its one-sided part (max(ytil, 0) at the upper bound,
-//!             min(ytil, 0) at the lower) without a gyro, nothing with one
-//!             (see `innovation`)
+//!             with a gyro only an estimate well inside the bound is
+//!             corrected, without one the channel reads past its bound
+//!             (see `Clipped`)
 //!     x1_hat' = A1 W1^T phi + g1(x1_hat) x2_hat + d1_hat + C1 ytil
 //!     x2_hat' = A2 W2^T phi + G_hat sat(u) + d2_hat + C2 ytil + L (w - x2_hat)
 //!
@@ -23,31 +23,74 @@ fn exact_gain(k: &Vector3<f64>, dt: f64) -> Vector3<f64> {
     k.map(|k| 1.0 - (-k * dt).exp())
 }
 
-/// The injection error `ytil = y - s_hat - x1_hat` (yaw wrapped). A clipped
-/// channel says only that the true value is beyond its bound: it corrects
-/// the estimate one-sidedly, when the estimate is on the wrong side of the
-/// bound by more than `margin`, and not at all otherwise (the estimate is
-/// then predicted only).
-///
-/// Without a gyro prediction alone drifts and the one-sided bound is all
-/// there is (`margin = 0`). With one the prediction is accurate while
-/// clipped, and the frozen fault estimate would bias a tight bound, so the
-/// bound only catches an estimate that is well inside the range while the
-/// truth is beyond it (`margin = CLIPPED_MARGIN`): one that lagged the
-/// aircraft past the bound would otherwise hold it there, unseen.
+/// What a clipped channel says to the observer. A measurement at its range
+/// bound says only that the truth is beyond the bound; each variant carries
+/// how far to trust that.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) enum Clipped {
+    /// With a gyro the prediction is accurate while clipped, and the frozen
+    /// fault estimate would bias a tight bound: only an estimate more than
+    /// `inside` within the range is pulled back to the bound (one that
+    /// lagged the aircraft past the bound would otherwise hold it there,
+    /// unseen); otherwise the estimate is predicted only.
+    Predicted { inside: f64 },
+    /// Without a gyro prediction alone drifts: the channel is read as a
+    /// measurement past its bound, from both sides: `beyond` at once, and
+    /// `growth` more for every second it stays clipped, up to `most`. An
+    /// estimate held at the bound itself lets a reference near the bound
+    /// look met while the aircraft runs past it unseen; read beyond it, the
+    /// controller brings the aircraft back to where its sensor sees it, and
+    /// the longer that takes the harder it pushes, as an integral would.
+    /// One-sided, the rate estimate would carry the attitude estimate on past
+    /// the bound unchecked (measured: 8 deg beyond, the truth at the bound).
+    Beyond { beyond: f64, growth: f64, most: f64 },
+}
+
+impl Clipped {
+    /// The rule for a step with (`gyro`) or without gyro rates.
+    pub(crate) fn for_step(gyro: bool) -> Self {
+        match gyro {
+            true => Self::Predicted {
+                inside: CLIPPED_MARGIN,
+            },
+            false => Self::Beyond {
+                beyond: BEYOND_BOUND,
+                growth: BEYOND_GROWTH,
+                most: BEYOND_MOST,
+            },
+        }
+    }
+
+    /// The injection error of a channel clipped at its upper bound for `t`
+    /// seconds whose unclipped error would be `e` (the lower bound mirrors it).
+    fn at_upper(self, e: f64, t: f64) -> f64 {
+        match self {
+            Self::Predicted { inside } => (e - inside).max(0.0),
+            Self::Beyond {
+                beyond,
+                growth,
+                most,
+            } => e + (beyond + growth * t).min(most),
+        }
+    }
+}
+
+/// The injection error `ytil = y - s_hat - x1_hat` (yaw wrapped); a clipped
+/// channel's as `clipped` says, for the time `clipped_for` it has been clipped.
 pub(crate) fn innovation(
     range: &SensorRange,
     y: &Vector3<f64>,
     s_hat: &Vector3<f64>,
     x1_hat: &Vector3<f64>,
-    margin: f64,
+    clipped: Clipped,
+    clipped_for: &Vector3<f64>,
 ) -> Vector3<f64> {
     let ranges = [range.roll, range.pitch, range.yaw];
     Vector3::from_fn(|i, _| {
         let e = wrap_angle(y[i] - s_hat[i] - x1_hat[i]);
         match ranges[i] {
-            Some(r) if y[i] >= r.max => (e - margin).max(0.0),
-            Some(r) if y[i] <= r.min => (e + margin).min(0.0),
+            Some(r) if y[i] >= r.max => clipped.at_upper(e, clipped_for[i]),
+            Some(r) if y[i] <= r.min => -clipped.at_upper(-e, clipped_for[i]),
             _ => e,
         }
     })
@@ -56,7 +99,21 @@ pub(crate) fn innovation(
 /// How far inside a clipped bound a gyro-predicted estimate may be before
 /// the bound corrects it, rad (1 deg: above the error of a frozen fault
 /// estimate on the paper scenario's clipped roll channel, 0.9 deg).
-pub(crate) const CLIPPED_MARGIN: f64 = 1.0 * std::f64::consts::PI / 180.0;
+const CLIPPED_MARGIN: f64 = 1.0 * DEG;
+
+/// How far past its bound a clipped channel reads without a gyro: at once
+/// (rad), more per second clipped (rad/s), and at most (rad). Measured on
+/// JSBSim's DHC-6 without a gyro over five turbulence seeds, each with the
+/// drift and without: the estimate held at the bound was lost on eight of
+/// the ten runs, 1 deg at once on two (one seed's spiral, which a constant
+/// offset only slowed), 1 deg growing by 10 deg/s up to 10 deg on none;
+/// `simulate --no-gyro` on every airframe file moves by at most 0.2 deg with
+/// the growth. 3 deg at once already saturates the heavy Aerosonde on 8% of
+/// its steps (docs/controller.md, "Clipped channels").
+const BEYOND_BOUND: f64 = 1.0 * DEG;
+const BEYOND_GROWTH: f64 = 10.0 * DEG;
+const BEYOND_MOST: f64 = 10.0 * DEG;
+const DEG: f64 = std::f64::consts::PI / 180.0;
 
 /// Model terms acting over one observer step.
 pub(crate) struct ObserverDrive<'a> {
@@ -76,6 +133,9 @@ pub(crate) struct ObserverDrive<'a> {
 pub(crate) struct StateObserver {
     pub x1_hat: Vector3<f64>,
     pub x2_hat: Vector3<f64>,
+    /// How long each channel has been clipped, s (0 while in range).
+    #[serde(default)]
+    pub clipped_for: Vector3<f64>,
 }
 
 impl Default for StateObserver {
@@ -83,6 +143,7 @@ impl Default for StateObserver {
         Self {
             x1_hat: Vector3::zeros(),
             x2_hat: Vector3::zeros(),
+            clipped_for: Vector3::zeros(),
         }
     }
 }
@@ -101,5 +162,80 @@ impl StateObserver {
         }
         self.x1_hat = x1;
         self.x2_hat = x2;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::Range;
+
+    fn roll_range() -> SensorRange {
+        SensorRange {
+            roll: Some(Range {
+                min: -22.0 * DEG,
+                max: 22.0 * DEG,
+            }),
+            pitch: None,
+            yaw: None,
+        }
+    }
+
+    /// The roll innovation for a measurement `y` and an estimate `x`, deg,
+    /// the channel clipped for `t` s if at a bound.
+    fn roll_after(y: f64, x: f64, clipped: Clipped, t: f64) -> f64 {
+        let at = |v: f64| Vector3::new(v * DEG, 0.0, 0.0);
+        let since = Vector3::new(t, 0.0, 0.0);
+        innovation(
+            &roll_range(),
+            &at(y),
+            &Vector3::zeros(),
+            &at(x),
+            clipped,
+            &since,
+        )[0] / DEG
+    }
+
+    fn roll(y: f64, x: f64, clipped: Clipped) -> f64 {
+        roll_after(y, x, clipped, 0.0)
+    }
+
+    #[test]
+    fn in_range_the_innovation_is_the_error_whatever_the_gyro() {
+        for gyro in [true, false] {
+            let c = Clipped::for_step(gyro);
+            assert!((roll(10.0, 8.0, c) - 2.0).abs() < 1e-9);
+            assert!((roll(-10.0, -7.0, c) + 3.0).abs() < 1e-9);
+        }
+    }
+
+    #[test]
+    fn with_a_gyro_a_clipped_channel_only_catches_an_estimate_well_inside() {
+        let c = Clipped::for_step(true);
+        assert_eq!(roll(22.0, 21.5, c), 0.0);
+        assert_eq!(roll(22.0, 30.0, c), 0.0);
+        assert!((roll(22.0, 19.0, c) - 2.0).abs() < 1e-9);
+        assert!((roll(-22.0, -19.0, c) + 2.0).abs() < 1e-9);
+        assert_eq!(roll(-22.0, -30.0, c), 0.0);
+    }
+
+    #[test]
+    fn without_a_gyro_a_clipped_channel_reads_beyond_its_bound() {
+        let c = Clipped::for_step(false);
+        let beyond = BEYOND_BOUND / DEG;
+        // An estimate at the bound is pushed past it, one far past it pulled back.
+        assert!((roll(22.0, 22.0, c) - beyond).abs() < 1e-9);
+        assert!((roll(22.0, 30.0, c) - (beyond - 8.0)).abs() < 1e-9);
+        assert!((roll(22.0, 22.0 + beyond, c)).abs() < 1e-9);
+        assert!((roll(-22.0, -22.0, c) + beyond).abs() < 1e-9);
+        assert!((roll(-22.0, -30.0, c) - (8.0 - beyond)).abs() < 1e-9);
+        // The longer it stays clipped, the further beyond, up to the most.
+        let (growth, most) = (BEYOND_GROWTH / DEG, BEYOND_MOST / DEG);
+        assert!((roll_after(22.0, 22.0, c, 0.5) - (beyond + 0.5 * growth)).abs() < 1e-9);
+        assert!((roll_after(22.0, 22.0, c, 60.0) - most).abs() < 1e-9);
+        assert!((roll_after(-22.0, -22.0, c, 60.0) + most).abs() < 1e-9);
+        // With a gyro the time clipped changes nothing.
+        let g = Clipped::for_step(true);
+        assert_eq!(roll_after(22.0, 19.0, g, 60.0), roll(22.0, 19.0, g));
     }
 }
