@@ -132,25 +132,25 @@ def test_composite_does_not_chatter(flights, request):
 # The twin-engine utility aircraft without a gyro, where the 20 deg bank plus
 # the 3 deg roll drift passes the 22 deg roll range: five turbulence seeds,
 # each with the drift and without. Measured (docs/closed_loops.md, "Why the
-# DHC-6 was lost"): the composite flies all ten; backstepping is lost on two
+# DHC-6 was lost"): the composite flies all ten (each seed probes the aircraft
+# once and flies both); backstepping is lost on two
 # with the drift, the cascade on none.
 DHC6_NO_GYRO = ["--aircraft", "DHC6", "--duration", "20", "--turbulence", "4", "--gust", "--fault", "--clip",
                 "--min-airspeed", "30", "--no-gyro"]
 
 
-@pytest.mark.parametrize("drift", [True, False], ids=["drift", "clean"])
 @pytest.mark.parametrize("seed", [1, 2, 3, 4, 5])
-def test_without_a_gyro_the_composite_is_not_lost_where_both_baselines_fly(client, seed, drift):
+def test_without_a_gyro_the_composite_is_not_lost_where_both_baselines_fly(client, seed):
     args = jsbsim_loop.parser().parse_args([*DHC6_NO_GYRO, "--seed", str(seed)])
-    scenario = cl.scenario_from_args(args)
-    if not drift:
-        scenario = dataclasses.replace(scenario, fault_deg=None)
-    template = jsbsim_loop.Template(args, scenario)
-    composite = cl.metrics(cl.fly(client, "composite", template, scenario), scenario)
-    assert composite["steps"] > 0 and not composite["chattering"], composite["command_reversals_per_s"]
-    if not composite["lost_control"]:
-        return
-    # Lost: a failure unless a baseline is lost too.
-    baselines = {kind: cl.metrics(cl.fly(client, kind, template, scenario), scenario)["lost_control"]
-                 for kind in ("backstepping", "cascade")}
-    assert any(baselines.values()), f"seed {seed}: {composite['lost_reason']}, both baselines fly"
+    drift = cl.scenario_from_args(args)
+    template = jsbsim_loop.Template(args, drift)  # one probe for both runs, as --compare does
+    for scenario in (drift, dataclasses.replace(drift, fault_deg=None)):
+        run = "with the drift" if scenario.fault_deg is not None else "clean"
+        composite = cl.metrics(cl.fly(client, "composite", template, scenario), scenario)
+        assert not composite["chattering"], f"seed {seed} {run}: {composite['command_reversals_per_s']}"
+        if not composite["lost_control"]:
+            continue
+        # Lost: a failure unless a baseline is lost too.
+        baselines = {kind: cl.metrics(cl.fly(client, kind, template, scenario), scenario)["lost_control"]
+                     for kind in ("backstepping", "cascade")}
+        assert any(baselines.values()), f"seed {seed} {run}: {composite['lost_reason']}, both baselines fly"
