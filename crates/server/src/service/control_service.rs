@@ -284,9 +284,17 @@ impl ControlServiceRpc for ControlService {
             preset: req.preset,
             airframe,
         };
-        let summary = self
-            .store
-            .create(&caller, new, |config| overlay(config, req.config.as_ref()))?;
+        // A configuration or airframe the store has not seen derives its
+        // gains (milliseconds of CPU), and a replica set claims the session in
+        // Redis: off the runtime's workers, so the streams they serve go on.
+        let store = self.store.clone();
+        let overrides = req.config;
+        let span = tracing::Span::current();
+        let summary = tokio::task::spawn_blocking(move || {
+            span.in_scope(|| store.create(&caller, new, |c| overlay(c, overrides.as_ref())))
+        })
+        .await
+        .map_err(|e| Error::Internal(format!("creating the session failed: {e}")))??;
         self.store.settle().await;
         record_session_id(&summary.id);
         tracing::info!(session_id = %summary.id, kind = %summary.kind, "session created");
