@@ -10,6 +10,9 @@ use std::f64::consts::PI;
 /// kinematic singularity (theta = +/-90 deg) at the cost of accuracy there.
 const MIN_COS_THETA: f64 = 1e-3;
 
+/// One degree, rad: the unit the presets and the observer's rules are written in.
+pub(crate) const DEG: f64 = PI / 180.0;
+
 /// Wraps an angle to (-pi, pi].
 pub fn wrap_angle(a: f64) -> f64 {
     // rem_euclid lands in [0, 2 pi); shifting the upper half gives (-pi, pi].

@@ -179,9 +179,8 @@ impl Law for CascadeState {
 mod tests {
     use super::*;
     use crate::Axes;
+    use crate::angles::DEG;
     use crate::presets::cascade_default;
-
-    const DEG: f64 = std::f64::consts::PI / 180.0;
 
     fn input(phi: f64, p: f64, reference: Vector3<f64>) -> StepInput {
         StepInput {

@@ -15,16 +15,14 @@
 //! the cascade's `control_signs`. The composite `default` is written as
 //! loop bandwidths (`DEFAULT_BANDWIDTHS`) and its gains derived for this
 //! vehicle (`tuning`); `paper` is the paper's Table 2, raw.
-use std::f64::consts::PI;
 use std::sync::OnceLock;
 
 use crate::airframe_model::AirframeModel;
+use crate::angles::DEG;
 use crate::config::*;
 use crate::kind::ControllerKind;
 use crate::tuning::{CompositeBandwidths, ObserverBandwidth, derive_composite, derive_indi};
 use crate::{Error, Result};
-
-const DEG: f64 = PI / 180.0;
 
 /// The preset every kind has, and the one an empty preset name means.
 pub const DEFAULT_PRESET: &str = "default";

@@ -16,7 +16,7 @@
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
-use crate::angles::wrap_angle;
+use crate::angles::{DEG, wrap_angle};
 use crate::config::{SensorRange, StateObserverConfig};
 
 fn exact_gain(k: &Vector3<f64>, dt: f64) -> Vector3<f64> {
@@ -113,7 +113,6 @@ const CLIPPED_MARGIN: f64 = 1.0 * DEG;
 const BEYOND_BOUND: f64 = 1.0 * DEG;
 const BEYOND_GROWTH: f64 = 10.0 * DEG;
 const BEYOND_MOST: f64 = 10.0 * DEG;
-const DEG: f64 = std::f64::consts::PI / 180.0;
 
 /// Model terms acting over one observer step.
 pub(crate) struct ObserverDrive<'a> {
