@@ -25,6 +25,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "examples"))
 
 import closed_loop as cl  # noqa: E402
 import jsbsim_loop  # noqa: E402
+import jsbsim_sweep  # noqa: E402
 
 SCENARIO = ["--duration", "30", "--turbulence", "4", "--seed", "1", "--roll-step", "20", "--pitch-step", "5",
             "--fault", "--clip"]
@@ -129,21 +130,21 @@ def test_composite_does_not_chatter(flights, request):
     assert not m["chattering"], f"{name}: composite reverses {m['command_reversals_per_s']} per s"
 
 
-# The twin-engine utility aircraft without a gyro, where the 20 deg bank plus
-# the 3 deg roll drift passes the 22 deg roll range: five turbulence seeds,
-# each with the drift and without. Measured (docs/closed_loops.md, "Why the
-# DHC-6 was lost"): the composite flies all ten (each seed probes the aircraft
-# once and flies both); backstepping is lost on two
-# with the drift, the cascade on none.
-DHC6_NO_GYRO = ["--aircraft", "DHC6", "--duration", "20", "--turbulence", "4", "--gust", "--fault", "--clip",
-                "--min-airspeed", "30", "--no-gyro"]
+# The twin-engine utility aircraft without a gyro in the sweep's acceptance
+# scenario, where the 20 deg bank plus the 3 deg roll drift passes the 22 deg
+# roll range: five turbulence seeds, each with the drift and without (one
+# probe per seed for both, as --compare does). Measured (docs/closed_loops.md,
+# "Why the DHC-6 was lost"): the composite flies all ten; backstepping is lost
+# on two with the drift, the cascade on none.
+DHC6_NO_GYRO = ["--aircraft", "DHC6", "--duration", "20", "--min-airspeed", str(jsbsim_sweep.MIN_AIRSPEED_KT),
+                *jsbsim_sweep.SCENARIO, "--no-gyro"]
 
 
 @pytest.mark.parametrize("seed", [1, 2, 3, 4, 5])
 def test_without_a_gyro_the_composite_is_not_lost_where_both_baselines_fly(client, seed):
     args = jsbsim_loop.parser().parse_args([*DHC6_NO_GYRO, "--seed", str(seed)])
     drift = cl.scenario_from_args(args)
-    template = jsbsim_loop.Template(args, drift)  # one probe for both runs, as --compare does
+    template = jsbsim_loop.Template(args, drift)
     for scenario in (drift, dataclasses.replace(drift, fault_deg=None)):
         run = "with the drift" if scenario.fault_deg is not None else "clean"
         composite = cl.metrics(cl.fly(client, "composite", template, scenario), scenario)
