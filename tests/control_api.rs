@@ -58,6 +58,9 @@ fn config_validation_lists_every_violation_with_its_path() {
     c.rbf.attitude_centres = 10;
     c.max_dt = 0.0;
     c.effectiveness.nominal.q.elevator = 0.0;
+    // A bias fit needs a healthy period to fit over.
+    c.fault.estimate_gyro_bias = true;
+    c.fault.reference_window = 0.0;
     let got = fields(Controller::new(&ControllerConfig::Composite(c)).unwrap_err());
     for want in [
         "tracking.ke1.roll",
@@ -66,6 +69,7 @@ fn config_validation_lists_every_violation_with_its_path() {
         "rbf.attitude_centres",
         "max_dt",
         "effectiveness.nominal.q.elevator",
+        "fault.estimate_gyro_bias",
     ] {
         assert!(got.iter().any(|f| f == want), "missing {want} in {got:?}");
     }

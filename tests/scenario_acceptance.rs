@@ -20,7 +20,7 @@
 //! `paper` preset (Table 2) flies and its numbers are printed as they are.
 //! INDI is held to 0.5 deg on the scenario without the fault.
 
-use skyhold_control::{Axes, ControllerKind, preset};
+use skyhold_control::{Axes, ControllerConfig, ControllerKind, preset};
 use skyhold_sim::{self as sim, Airframe, Scenario, Summary};
 
 const SEEDS: std::ops::RangeInclusive<u64> = 1..=8;
@@ -30,7 +30,14 @@ const SEEDS: std::ops::RangeInclusive<u64> = 1..=8;
 const NO_GYRO_ERROR_BEYOND_DRIFT: f64 = 0.8;
 
 fn fly(kind: ControllerKind, preset_name: &str, scenario: &Scenario, seed: u64) -> Summary {
-    let mut config = preset(kind, preset_name).expect("preset exists");
+    fly_config(
+        preset(kind, preset_name).expect("preset exists"),
+        scenario,
+        seed,
+    )
+}
+
+fn fly_config(mut config: ControllerConfig, scenario: &Scenario, seed: u64) -> Summary {
     let airframe = Airframe::aerosonde();
     sim::configure_for(scenario, &airframe, &mut config).expect("valid model");
     sim::run(scenario, &config, &airframe, seed)
@@ -191,6 +198,63 @@ fn paper_preset_flies_and_reports_its_numbers() {
         assert!(e.is_finite(), "{axis} rms error is not finite");
     }
     assert!(c.saturated_fraction.is_finite());
+}
+/// A constant gyro bias (1, -1, 0.5 deg/s: an uncalibrated MEMS gyro).
+/// Without `fault.estimate_gyro_bias` the gyro-propagated reference drifts
+/// with it and the fault observer reads the healthy sensor as drifting
+/// ever further, so the aircraft follows the integrated bias. With it the
+/// bias is fitted over the healthy period and the composite meets the
+/// 0.5 deg line after 5 s, over 8 seeds, with the bias and without it (where
+/// the fit's own error is what it costs: docs/scenario.md, "A biased gyro").
+#[test]
+fn a_gyro_bias_is_fitted_when_asked_and_otherwise_flown_into() {
+    let unbiased = Scenario::paper();
+    let mut scenario = Scenario::paper();
+    scenario.gyro_bias = nalgebra::Vector3::new(1.0, -1.0, 0.5).map(f64::to_radians);
+    let default = preset(ControllerKind::Composite, "default").expect("preset exists");
+    let mut fitting = default.clone();
+    let ControllerConfig::Composite(c) = &mut fitting else {
+        panic!("the composite preset is a composite configuration")
+    };
+    c.fault.estimate_gyro_bias = true;
+    let mut failures = Vec::new();
+    for seed in SEEDS {
+        let unfitted = fly_config(default.clone(), &scenario, seed);
+        let fitted = fly_config(fitting.clone(), &scenario, seed);
+        let fitted_unbiased = fly_config(fitting.clone(), &unbiased, seed);
+        println!(
+            "seed {seed}: max error after 5 s, biased gyro unfitted {:.2} deg, fitted {:.2} deg; \
+             unbiased gyro fitted {:.2} deg",
+            worst(&unfitted.max_abs_tracking_error_deg_after_5s),
+            worst(&fitted.max_abs_tracking_error_deg_after_5s),
+            worst(&fitted_unbiased.max_abs_tracking_error_deg_after_5s)
+        );
+        if worst(&unfitted.max_abs_tracking_error_deg_after_10s) <= 5.0 {
+            failures.push(format!(
+                "seed {seed}: the unfitted bias was expected to be flown into (> 5 deg)"
+            ));
+        }
+        for (name, run) in [("biased", &fitted), ("unbiased", &fitted_unbiased)] {
+            if run.lost_control {
+                failures.push(format!(
+                    "seed {seed}: {name} gyro, lost control with the fit"
+                ));
+            }
+            for (axis, e) in per_axis(&run.max_abs_tracking_error_deg_after_5s) {
+                if !within(e, 0.5) {
+                    failures.push(format!(
+                        "seed {seed}: {name} gyro, {axis} tracking error after 5 s with the fit \
+                         {e:.3} deg > 0.5"
+                    ));
+                }
+            }
+        }
+    }
+    assert!(
+        failures.is_empty(),
+        "acceptance not met:\n{}",
+        failures.join("\n")
+    );
 }
 
 /// INDI's acceptance: it holds the `paper` scenario without the

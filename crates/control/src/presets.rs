@@ -135,6 +135,7 @@ fn composite_underived() -> CompositeConfig {
             epsilon: Axes::splat(0.01),
             rate: Axes::splat(10.0),
             reference_window: 2.0,
+            estimate_gyro_bias: false,
         },
         disturbance: DisturbanceObserverConfig {
             kinematic_enabled: false,

@@ -93,6 +93,12 @@ fn composite(c: &mut Checker, cfg: &CompositeConfig) {
     c.axes("fault.epsilon", &cfg.fault.epsilon, Checker::positive);
     c.axes("fault.rate", &cfg.fault.rate, Checker::positive);
     c.non_negative("fault.reference_window", cfg.fault.reference_window);
+    if cfg.fault.estimate_gyro_bias && cfg.fault.reference_window <= 0.0 {
+        c.fail(
+            "fault.estimate_gyro_bias",
+            "needs a healthy period to fit the bias over: fault.reference_window > 0",
+        );
+    }
     c.axes("disturbance.k1", &cfg.disturbance.k1, Checker::positive);
     c.axes("disturbance.k2", &cfg.disturbance.k2, Checker::positive);
     c.axes(

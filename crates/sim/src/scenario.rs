@@ -52,6 +52,10 @@ pub struct Scenario {
     pub noise: Noise,
     /// Whether a rate gyro is fitted (its rates are passed to the controller).
     pub gyro: bool,
+    /// Constant bias of the rate gyro, rad/s (body p, q, r): what an
+    /// uncalibrated MEMS gyro adds to every sample. Zero in `paper`.
+    #[serde(default)]
+    pub gyro_bias: Vector3<f64>,
     pub fault: Fault,
     /// Range of the attitude sensor; applied only when `clipping` is on.
     pub sensor_range: SensorRange,
@@ -185,6 +189,7 @@ impl Scenario {
                 gyro: 0.002,
             },
             gyro: true,
+            gyro_bias: Vector3::zeros(),
             fault: Fault {
                 enabled: true,
                 amplitude: deg(3.0, -2.0, 4.0),
@@ -318,6 +323,7 @@ impl Scenario {
         v.non_negative("noise.attitude", self.noise.attitude);
         v.non_negative("noise.gyro", self.noise.gyro);
         let vectors = [
+            ("gyro_bias", self.gyro_bias),
             ("reference.target", self.reference.target),
             ("gust.amplitude", self.gust.amplitude),
             ("harmonic.amplitude", self.harmonic.amplitude),

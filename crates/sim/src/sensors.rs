@@ -1,7 +1,7 @@
 //! The sensors: an attitude sensor with Gaussian noise, an additive drift
 //! fault and a limited range (it reports the bound when the true value plus
 //! fault and noise lies beyond it; yaw wraps instead), and an optional rate
-//! gyro with Gaussian noise.
+//! gyro with Gaussian noise and a constant bias.
 //!
 //! Seeded and deterministic: the attitude and gyro noise come from two
 //! separate `SmallRng` streams derived from one seed, and three samples are
@@ -35,6 +35,7 @@ pub struct Measurement {
 pub struct Sensors {
     attitude_sd: f64,
     gyro_sd: f64,
+    gyro_bias: Vector3<f64>,
     gyro: bool,
     range: Option<SensorRange>,
     attitude_rng: SmallRng,
@@ -47,6 +48,7 @@ impl Sensors {
         Self {
             attitude_sd: if noise { scenario.noise.attitude } else { 0.0 },
             gyro_sd: if noise { scenario.noise.gyro } else { 0.0 },
+            gyro_bias: scenario.gyro_bias,
             gyro: scenario.gyro,
             range: scenario.clipping.then_some(scenario.sensor_range),
             attitude_rng: SmallRng::seed_from_u64(seed),
@@ -79,7 +81,7 @@ impl Sensors {
         Measurement {
             attitude,
             clipped,
-            gyro: self.gyro.then(|| x2 + w),
+            gyro: self.gyro.then(|| x2 + self.gyro_bias + w),
         }
     }
 }

@@ -55,6 +55,13 @@ pub struct SimulateArgs {
     /// No rate gyro: the controller gets attitude only (the drift is then unobservable).
     #[arg(long)]
     pub no_gyro: bool,
+    /// Constant rate-gyro bias, deg/s, on the body rates P,Q,R; none by default.
+    #[arg(long, value_name = "P,Q,R", value_parser = three_deg)]
+    pub gyro_bias: Option<[f64; 3]>,
+    /// The composite fits the gyro's bias over its healthy period
+    /// (`fault.estimate_gyro_bias`, off in the presets).
+    #[arg(long)]
+    pub estimate_gyro_bias: bool,
     /// No attitude-sensor drift fault.
     #[arg(long)]
     pub no_fault: bool,
@@ -107,6 +114,20 @@ pub struct SimulateArgs {
     pub no_plots: bool,
 }
 
+/// Three comma-separated degree values, in radians.
+fn three_deg(text: &str) -> Result<[f64; 3], String> {
+    let values: Vec<f64> = text
+        .split(',')
+        .map(|v| v.trim().parse::<f64>().map_err(|e| format!("{v:?}: {e}")))
+        .collect::<Result<_, _>>()?;
+    match values[..] {
+        [p, q, r] if values.iter().all(|v| v.is_finite()) => {
+            Ok([p.to_radians(), q.to_radians(), r.to_radians()])
+        }
+        _ => Err(format!("expected three finite numbers P,Q,R, got {text:?}")),
+    }
+}
+
 fn yaw_mode(text: &str) -> Result<YawMode, String> {
     text.parse()
 }
@@ -115,6 +136,9 @@ fn yaw_mode(text: &str) -> Result<YawMode, String> {
 pub fn scenario_from(args: &SimulateArgs) -> skyhold_control::Result<Scenario> {
     let mut s = Scenario::by_name(&args.scenario)?;
     s.gyro &= !args.no_gyro;
+    if let Some(b) = args.gyro_bias {
+        s.gyro_bias = b.into();
+    }
     s.fault.enabled &= !args.no_fault;
     s.clipping &= !args.no_clip;
     s.gust.enabled &= !args.no_gust;
@@ -191,7 +215,13 @@ pub fn run(args: SimulateArgs) -> CliResult {
     let kinds = flown_kinds(&args.controller.0, &scenario);
     let configs = kinds
         .iter()
-        .map(|&k| config_for(k, &args.preset, &scenario, &model))
+        .map(|&k| {
+            let mut config = config_for(k, &args.preset, &scenario, &model)?;
+            if let ControllerConfig::Composite(c) = &mut config {
+                c.fault.estimate_gyro_bias |= args.estimate_gyro_bias;
+            }
+            Ok(config)
+        })
         .collect::<skyhold_control::Result<Vec<_>>>()?;
     let seeds: Vec<u64> = (0..args.seeds).map(|i| args.seed.wrapping_add(i)).collect();
     // The same run without the drift, when it has one.

@@ -91,7 +91,7 @@ def fly(client, kind: str, make_plant: Callable[[], Plant], scenario: Scenario, 
                 trace.lost_control, trace.lost_reason = True, f"t={t:.2f} s: {why}"
                 break
             t0 = time.perf_counter()
-            result = stream.step(dt, y, ref, gyro=truth.rates if scenario.gyro else None,
+            result = stream.step(dt, y, ref, gyro=scenario.gyro_rates(truth.rates) if scenario.gyro else None,
                                  airspeed=truth.airspeed, reference_rates=ref_rates)
             t1 = time.perf_counter()
             plant.advance(np.asarray(result.command, dtype=float), dt, t)

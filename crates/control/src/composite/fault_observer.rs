@@ -20,8 +20,22 @@
 //! back in range (`a` keeps integrating the gyro meanwhile). Without a gyro
 //! the estimate is frozen and reported unobservable; the reference restarts
 //! from the corrected measurement when the gyro returns.
+//!
+//! A gyro bias `b` would make `a` drift by `R b` a second, which the residual
+//! reads as a sensor drift growing without bound. With `estimate_gyro_bias`
+//! the session's first healthy period also fits it: `a` is propagated with the
+//! raw gyro and, with `Phi(t) = int R(a) dt`, every in-range sample gives one
+//! row of the least-squares problem
+//!
+//!     r(t) = y - s_hat - a = c - Phi(t) b                  (c: a's starting error)
+//!
+//! whose solution restarts `a` at its fitted value `a + c - Phi b` and takes
+//! `b` off every gyro sample from then on. A bias and a drift that ramps from
+//! the start are indistinguishable (both are `y - a` growing), so `b` is
+//! fitted once, in the first period, which must be healthy; later restarts
+//! only re-average the starting point.
 
-use nalgebra::Vector3;
+use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::angles::{euler_kinematics, wrap_angle};
@@ -40,6 +54,23 @@ pub struct FaultObserver {
     /// Time left in the healthy period, s, and the samples averaged so far.
     pub window_left: f64,
     pub window_samples: f64,
+    /// The gyro's bias, rad/s: fitted over the first healthy period with
+    /// `estimate_gyro_bias`, else zero.
+    #[serde(default)]
+    pub gyro_bias: Vector3<f64>,
+    /// Whether the first healthy period has been fitted (`gyro_bias` is final).
+    #[serde(default)]
+    pub bias_fitted: bool,
+    /// During that period: `Phi = int R(a) dt` and the normal equations of
+    /// the fit in (c, b).
+    #[serde(default)]
+    pub integral: Matrix3<f64>,
+    #[serde(default)]
+    pub last_attitude: Vector3<f64>,
+    #[serde(default)]
+    pub normal: SMatrix<f64, 6, 6>,
+    #[serde(default)]
+    pub moment: SVector<f64, 6>,
 }
 
 impl Default for FaultObserver {
@@ -51,6 +82,12 @@ impl Default for FaultObserver {
             referenced: false,
             window_left: 0.0,
             window_samples: 0.0,
+            gyro_bias: Vector3::zeros(),
+            bias_fitted: false,
+            integral: Matrix3::zeros(),
+            last_attitude: Vector3::zeros(),
+            normal: SMatrix::zeros(),
+            moment: SVector::zeros(),
         }
     }
 }
@@ -80,21 +117,54 @@ impl FaultObserver {
             self.referenced = false;
             return false;
         };
+        // A fit already done is kept (a false one cannot be told from a drift).
+        let fitting = cfg.estimate_gyro_bias && !self.bias_fitted;
         if !self.referenced {
             self.reference = Vector3::from_fn(|i, _| wrap_angle(y[i] - self.estimate[i]));
             self.last_gyro = *w;
             self.referenced = true;
             self.window_left = cfg.reference_window;
             self.window_samples = 1.0;
+            if fitting {
+                self.last_attitude = self.measured(y, in_range);
+                self.integral = Matrix3::zeros();
+                self.normal = SMatrix::zeros();
+                self.moment = SVector::zeros();
+                self.accumulate(y, in_range);
+            }
             return true;
         }
-        self.reference = heun(&self.reference, &self.last_gyro, w, dt);
+        if fitting && self.window_left > 0.0 {
+            // While fitting, the kinematics are taken at the measured
+            // attitude, not at `a`: at `a` they would turn its growing
+            // bias error into one more error term, of the body rates' size.
+            // Trapezoidal, both ends measured: an end-point rule's error
+            // on a manoeuvre in the period would be fitted as a bias.
+            let at = self.measured(y, in_range);
+            let before = euler_kinematics(self.last_attitude[0], self.last_attitude[1]);
+            let after = euler_kinematics(at[0], at[1]);
+            self.reference += (before * self.last_gyro + after * w) * (0.5 * dt);
+            self.reference[2] = wrap_angle(self.reference[2]);
+            self.integral += (before + after) * (0.5 * dt);
+            self.last_attitude = at;
+        } else {
+            let b = self.gyro_bias;
+            self.reference = heun(&self.reference, &(self.last_gyro - b), &(w - b), dt);
+        }
         self.last_gyro = *w;
         if self.window_left > 0.0 {
-            // Healthy period: the running mean of (y - s_hat - a) corrects the
-            // reference's starting point; the fault estimate is held.
+            // Healthy period: the fault estimate is held while the
+            // reference's starting point (and the bias) are fitted.
             self.window_left -= dt;
             self.window_samples += 1.0;
+            if fitting {
+                self.accumulate(y, in_range);
+                if self.window_left <= 0.0 {
+                    self.fit();
+                }
+                return true;
+            }
+            // The running mean of (y - s_hat - a) corrects the starting point.
             for i in 0..3 {
                 if in_range[i] {
                     self.reference[i] += wrap_angle(y[i] - self.estimate[i] - self.reference[i])
@@ -122,5 +192,172 @@ impl FaultObserver {
                 s + (1.0 - (-k * dt).exp()) * err + dt * (eta * (err / eps).tanh() - iota[i] * s);
         }
         true
+    }
+
+    /// The attitude the kinematics are taken at while fitting: the
+    /// corrected measurement, or `a` on a clipped channel.
+    fn measured(&self, y: &Vector3<f64>, in_range: &[bool; 3]) -> Vector3<f64> {
+        Vector3::from_fn(|i, _| {
+            if in_range[i] {
+                y[i] - self.estimate[i]
+            } else {
+                self.reference[i]
+            }
+        })
+    }
+
+    /// One row `r_i = c_i - Phi_i b` per in-range channel.
+    fn accumulate(&mut self, y: &Vector3<f64>, in_range: &[bool; 3]) {
+        for i in 0..3 {
+            if !in_range[i] {
+                continue;
+            }
+            let r = wrap_angle(y[i] - self.estimate[i] - self.reference[i]);
+            let mut h = SVector::<f64, 6>::zeros();
+            h[i] = 1.0;
+            for j in 0..3 {
+                h[3 + j] = -self.integral[(i, j)];
+            }
+            self.normal += h * h.transpose();
+            self.moment += h * r;
+        }
+    }
+
+    /// Solves the fit at the end of the period: the reference restarts at its
+    /// fitted value and the bias comes off the gyro. A channel in range for
+    /// less than half the period fits neither its bias nor (beyond the mean
+    /// of its residual) its starting point: too few rows to tell them apart.
+    fn fit(&mut self) {
+        self.bias_fitted = true;
+        let rows = Vector3::from_fn(|i, _| self.normal[(i, i)]);
+        let mean = Vector3::from_fn(|i, _| {
+            if rows[i] > 0.0 {
+                self.moment[i] / rows[i]
+            } else {
+                0.0
+            }
+        });
+        let fitted: [bool; 3] = std::array::from_fn(|i| rows[i] >= 0.5 * self.window_samples);
+        let (mut normal, mut moment) = (self.normal, self.moment);
+        for i in (0..3).filter(|&i| !fitted[i]) {
+            for k in [i, 3 + i] {
+                normal.row_mut(k).fill(0.0);
+                normal.column_mut(k).fill(0.0);
+                normal[(k, k)] = 1.0;
+                moment[k] = 0.0;
+            }
+        }
+        let solution = normal
+            .cholesky()
+            .map(|c| c.solve(&moment))
+            .filter(|x| x.iter().all(|v| v.is_finite()));
+        let (offset, bias) = match solution {
+            Some(x) => (
+                Vector3::from_fn(|i, _| if fitted[i] { x[i] } else { mean[i] }),
+                Vector3::new(x[3], x[4], x[5]),
+            ),
+            None => (mean, Vector3::zeros()),
+        };
+        self.reference += offset - self.integral * bias;
+        self.reference[2] = wrap_angle(self.reference[2]);
+        self.gyro_bias = bias;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const DT: f64 = 0.01;
+
+    /// A manoeuvre through the healthy period and beyond: the true attitude
+    /// at `t` and the body rates that fly it.
+    fn truth(t: f64) -> (Vector3<f64>, Vector3<f64>) {
+        let x = Vector3::new(
+            0.1 + 0.05 * t + 0.03 * (3.0 * t).sin(),
+            0.05 - 0.02 * t + 0.02 * (2.0 * t).cos(),
+            0.3 + 0.03 * t,
+        );
+        let x_dot = Vector3::new(
+            0.05 + 0.09 * (3.0 * t).cos(),
+            -0.02 - 0.04 * (2.0 * t).sin(),
+            0.03,
+        );
+        let rates = euler_kinematics(x[0], x[1]).try_inverse().unwrap() * x_dot;
+        (x, rates)
+    }
+
+    /// Flies `seconds` of the manoeuvre with a biased gyro; returns the observer.
+    fn fly(estimate: bool, bias: Vector3<f64>, seconds: f64) -> FaultObserver {
+        let mut cfg = crate::presets::composite_default().fault;
+        cfg.estimate_gyro_bias = estimate;
+        let mut f = FaultObserver::default();
+        for k in 0..=(seconds / DT).round() as usize {
+            let (x, w) = truth(k as f64 * DT);
+            f.update(&cfg, &x, Some(&(w + bias)), &[true; 3], DT);
+        }
+        f
+    }
+
+    #[test]
+    fn a_gyro_bias_is_fitted_through_a_manoeuvre_and_reads_as_no_drift() {
+        let bias = Vector3::new(0.02, -0.01, 0.005);
+        let f = fly(true, bias, 20.0);
+        assert!(f.bias_fitted);
+        assert!(
+            (f.gyro_bias - bias).amax() < 1e-5,
+            "fitted {:?}, true {bias:?}",
+            f.gyro_bias
+        );
+        // 18 s after the fit the healthy sensor still reads as healthy.
+        assert!(f.estimate.amax() < 1e-4, "fault estimate {:?}", f.estimate);
+    }
+
+    #[test]
+    fn without_the_fit_a_gyro_bias_reads_as_a_growing_drift() {
+        let bias = Vector3::new(0.02, -0.01, 0.005);
+        let early = fly(false, bias, 5.0).estimate;
+        let late = fly(false, bias, 20.0).estimate;
+        assert!(late.amax() > 0.2, "fault estimate {late:?}");
+        assert!(late.amax() > 3.0 * early.amax(), "{early:?} -> {late:?}");
+    }
+
+    #[test]
+    fn the_fit_is_made_once_and_kept_through_a_gyro_outage() {
+        let mut cfg = crate::presets::composite_default().fault;
+        cfg.estimate_gyro_bias = true;
+        let bias = Vector3::new(0.01, 0.0, -0.01);
+        let mut f = FaultObserver::default();
+        let (x, w) = truth(0.0);
+        for _ in 0..300 {
+            f.update(&cfg, &x, Some(&(w * 0.0 + bias)), &[true; 3], DT);
+        }
+        let fitted = f.gyro_bias;
+        assert!((fitted - bias).amax() < 1e-6);
+        assert!(!f.update(&cfg, &x, None, &[true; 3], DT));
+        // Back with a gyro: a new healthy period averages the starting point
+        // again, but a drift now could pass for a bias, so the fit stays.
+        let drift = Vector3::new(0.001, 0.0, 0.0);
+        for k in 0..300 {
+            let y = x + drift * (k as f64 * DT);
+            f.update(&cfg, &y, Some(&bias), &[true; 3], DT);
+        }
+        assert_eq!(f.gyro_bias, fitted);
+    }
+
+    #[test]
+    fn a_channel_clipped_through_the_period_fits_the_others_alone() {
+        let mut cfg = crate::presets::composite_default().fault;
+        cfg.estimate_gyro_bias = true;
+        let mut f = FaultObserver::default();
+        let y = Vector3::new(0.0, 0.05, 0.3);
+        let bias = Vector3::new(0.01, -0.02, 0.01);
+        for _ in 0..300 {
+            f.update(&cfg, &y, Some(&bias), &[false, true, true], DT);
+        }
+        assert!(f.bias_fitted);
+        assert_eq!(f.gyro_bias[0], 0.0, "roll had no rows: {:?}", f.gyro_bias);
+        assert!((f.gyro_bias.remove_row(0) - bias.remove_row(0)).amax() < 1e-6);
+        assert!(f.reference.iter().all(|v| v.is_finite()));
     }
 }

@@ -148,12 +148,16 @@ impl Law for CompositeState {
 }
 
 impl CompositeState {
+    /// The step's gyro rates less the bias the fault observer has fitted.
+    fn corrected_gyro(&self, input: &StepInput) -> Option<Vector3<f64>> {
+        input.gyro.map(|w| w - self.fault.gyro_bias)
+    }
+
     /// Propagates every estimate over the past interval with the command
     /// that acted over it, then adapts the NN terms at the new estimates.
     fn propagate(&mut self, cfg: &CompositeConfig, input: &StepInput) -> Propagated {
         let dt = input.dt;
         let y = input.attitude;
-        let gyro = input.gyro.as_ref();
         let scale = airspeed_scale(input.airspeed, cfg.effectiveness.trim_airspeed);
         let gate = in_range(&cfg.sensor_range, &y);
 
@@ -163,7 +167,12 @@ impl CompositeState {
             self.initialised = true;
         }
 
-        let fault_observable = self.fault.update(&cfg.fault, &y, gyro, &gate, dt);
+        let fault_observable = self
+            .fault
+            .update(&cfg.fault, &y, input.gyro.as_ref(), &gate, dt);
+        // Everything else reads the gyro with its fitted bias taken off.
+        let corrected = self.corrected_gyro(input);
+        let gyro = corrected.as_ref();
         let s_hat = self.fault.estimate;
         let x1_prev = self.observer.x1_hat;
         let x2_prev = self.observer.x2_hat;
@@ -245,7 +254,8 @@ impl CompositeState {
     /// The command-filtered backstepping law on the propagated estimates.
     fn command(&mut self, cfg: &CompositeConfig, input: &StepInput, p: &Propagated) -> StepOutput {
         let dt = input.dt;
-        let gyro = input.gyro.as_ref();
+        let corrected = self.corrected_gyro(input);
+        let gyro = corrected.as_ref();
         let (x1_hat, x2_hat) = (self.observer.x1_hat, self.observer.x2_hat);
         let (nn1, nn2, ytil) = (self.nn1, self.nn2, p.ytil);
 

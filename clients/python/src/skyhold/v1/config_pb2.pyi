@@ -476,9 +476,14 @@ class FaultObserverConfig(_message.Message):
     EPSILON_FIELD_NUMBER: _builtins.int
     RATE_FIELD_NUMBER: _builtins.int
     REFERENCE_WINDOW_FIELD_NUMBER: _builtins.int
+    ESTIMATE_GYRO_BIAS_FIELD_NUMBER: _builtins.int
     reference_window: _builtins.float
     """Healthy period over which the start of the gyro-propagated reference
     attitude is averaged, s.
+    """
+    estimate_gyro_bias: _builtins.bool
+    """Fit the rate gyro's constant bias over the first healthy period and take
+    it off every gyro sample after it; needs reference_window > 0.
     """
     @_builtins.property
     def iota(self) -> Global___Axes: ...
@@ -496,13 +501,19 @@ class FaultObserverConfig(_message.Message):
         epsilon: Global___Axes | None = ...,
         rate: Global___Axes | None = ...,
         reference_window: _builtins.float | None = ...,
+        estimate_gyro_bias: _builtins.bool | None = ...,
     ) -> None: ...
-    _HasFieldArgType: _TypeAlias = _typing.Literal["_reference_window", b"_reference_window", "epsilon", b"epsilon", "eta", b"eta", "iota", b"iota", "rate", b"rate", "reference_window", b"reference_window"]  # noqa: Y015
+    _HasFieldArgType: _TypeAlias = _typing.Literal["_estimate_gyro_bias", b"_estimate_gyro_bias", "_reference_window", b"_reference_window", "epsilon", b"epsilon", "estimate_gyro_bias", b"estimate_gyro_bias", "eta", b"eta", "iota", b"iota", "rate", b"rate", "reference_window", b"reference_window"]  # noqa: Y015
     def HasField(self, field_name: _HasFieldArgType) -> _builtins.bool: ...
-    _ClearFieldArgType: _TypeAlias = _typing.Literal["_reference_window", b"_reference_window", "epsilon", b"epsilon", "eta", b"eta", "iota", b"iota", "rate", b"rate", "reference_window", b"reference_window"]  # noqa: Y015
+    _ClearFieldArgType: _TypeAlias = _typing.Literal["_estimate_gyro_bias", b"_estimate_gyro_bias", "_reference_window", b"_reference_window", "epsilon", b"epsilon", "estimate_gyro_bias", b"estimate_gyro_bias", "eta", b"eta", "iota", b"iota", "rate", b"rate", "reference_window", b"reference_window"]  # noqa: Y015
     def ClearField(self, field_name: _ClearFieldArgType) -> None: ...
+    _WhichOneofReturnType__estimate_gyro_bias: _TypeAlias = _typing.Literal["estimate_gyro_bias"]  # noqa: Y015
+    _WhichOneofArgType__estimate_gyro_bias: _TypeAlias = _typing.Literal["_estimate_gyro_bias", b"_estimate_gyro_bias"]  # noqa: Y015
     _WhichOneofReturnType__reference_window: _TypeAlias = _typing.Literal["reference_window"]  # noqa: Y015
     _WhichOneofArgType__reference_window: _TypeAlias = _typing.Literal["_reference_window", b"_reference_window"]  # noqa: Y015
+    @_typing.overload
+    def WhichOneof(self, oneof_group: _WhichOneofArgType__estimate_gyro_bias) -> _WhichOneofReturnType__estimate_gyro_bias | None: ...
+    @_typing.overload
     def WhichOneof(self, oneof_group: _WhichOneofArgType__reference_window) -> _WhichOneofReturnType__reference_window | None: ...
 
 Global___FaultObserverConfig: _TypeAlias = FaultObserverConfig  # noqa: Y015

@@ -109,7 +109,7 @@ mirror!(RbfConfig {
     attitude_centres, rate_centres, attitude_span, rate_span, width,
     gamma1, gamma2, sigma1, sigma2, weight_limit ;
 });
-mirror!(FaultObserverConfig { reference_window ; iota, eta, epsilon, rate });
+mirror!(FaultObserverConfig { reference_window, estimate_gyro_bias ; iota, eta, epsilon, rate });
 mirror!(DisturbanceObserverConfig { kinematic_enabled ; k1, k2, k2_no_gyro });
 mirror!(AuxiliaryConfig { zeta1_limit, zeta2_limit ; tau1, tau2 });
 mirror!(TrackingConfig {
