@@ -200,53 +200,49 @@ fn paper_preset_flies_and_reports_its_numbers() {
     assert!(c.saturated_fraction.is_finite());
 }
 /// A constant gyro bias (1, -1, 0.5 deg/s: an uncalibrated MEMS gyro).
-/// Without `fault.estimate_gyro_bias` the gyro-propagated reference drifts
-/// with it and the fault observer reads the healthy sensor as drifting
-/// ever further, so the aircraft follows the integrated bias. With it the
-/// bias is fitted over the healthy period and the composite meets the
-/// 0.5 deg line after 5 s, over 8 seeds, with the bias and without it (where
-/// the fit's own error is what it costs: docs/scenario.md, "A biased gyro").
+/// The `default` preset fits it over the healthy period
+/// (`fault.estimate_gyro_bias`) and meets the 0.5 deg line after 5 s over
+/// 8 seeds, as with an unbiased gyro (where the fit finds nothing and
+/// changes nothing: the acceptance above). Without the fit the
+/// gyro-propagated reference drifts with the bias, the fault observer reads
+/// the healthy sensor as drifting ever further, and the aircraft follows the
+/// integrated bias.
 #[test]
-fn a_gyro_bias_is_fitted_when_asked_and_otherwise_flown_into() {
-    let unbiased = Scenario::paper();
+fn a_gyro_bias_is_fitted_and_without_the_fit_flown_into() {
     let mut scenario = Scenario::paper();
     scenario.gyro_bias = nalgebra::Vector3::new(1.0, -1.0, 0.5).map(f64::to_radians);
-    let default = preset(ControllerKind::Composite, "default").expect("preset exists");
-    let mut fitting = default.clone();
-    let ControllerConfig::Composite(c) = &mut fitting else {
+    let fitting = preset(ControllerKind::Composite, "default").expect("preset exists");
+    let mut unfitting = fitting.clone();
+    let ControllerConfig::Composite(c) = &mut unfitting else {
         panic!("the composite preset is a composite configuration")
     };
-    c.fault.estimate_gyro_bias = true;
+    assert!(
+        c.fault.estimate_gyro_bias,
+        "the default preset fits the bias"
+    );
+    c.fault.estimate_gyro_bias = false;
     let mut failures = Vec::new();
     for seed in SEEDS {
-        let unfitted = fly_config(default.clone(), &scenario, seed);
         let fitted = fly_config(fitting.clone(), &scenario, seed);
-        let fitted_unbiased = fly_config(fitting.clone(), &unbiased, seed);
+        let unfitted = fly_config(unfitting.clone(), &scenario, seed);
         println!(
-            "seed {seed}: max error after 5 s, biased gyro unfitted {:.2} deg, fitted {:.2} deg; \
-             unbiased gyro fitted {:.2} deg",
-            worst(&unfitted.max_abs_tracking_error_deg_after_5s),
+            "seed {seed}: max error after 5 s, fitted {:.2} deg, not fitted {:.2} deg",
             worst(&fitted.max_abs_tracking_error_deg_after_5s),
-            worst(&fitted_unbiased.max_abs_tracking_error_deg_after_5s)
+            worst(&unfitted.max_abs_tracking_error_deg_after_5s),
         );
         if worst(&unfitted.max_abs_tracking_error_deg_after_10s) <= 5.0 {
             failures.push(format!(
                 "seed {seed}: the unfitted bias was expected to be flown into (> 5 deg)"
             ));
         }
-        for (name, run) in [("biased", &fitted), ("unbiased", &fitted_unbiased)] {
-            if run.lost_control {
+        if fitted.lost_control {
+            failures.push(format!("seed {seed}: lost control with the fit"));
+        }
+        for (axis, e) in per_axis(&fitted.max_abs_tracking_error_deg_after_5s) {
+            if !within(e, 0.5) {
                 failures.push(format!(
-                    "seed {seed}: {name} gyro, lost control with the fit"
+                    "seed {seed}: {axis} tracking error after 5 s with the fit {e:.3} deg > 0.5"
                 ));
-            }
-            for (axis, e) in per_axis(&run.max_abs_tracking_error_deg_after_5s) {
-                if !within(e, 0.5) {
-                    failures.push(format!(
-                        "seed {seed}: {name} gyro, {axis} tracking error after 5 s with the fit \
-                         {e:.3} deg > 0.5"
-                    ));
-                }
             }
         }
     }

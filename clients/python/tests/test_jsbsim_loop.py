@@ -158,20 +158,22 @@ def test_without_a_gyro_the_composite_is_not_lost_where_both_baselines_fly(clien
 
 
 # An uncalibrated gyro on the c172x: a bias of (1, -1, 0.5) deg/s. Measured
-# (seed 1, docs/closed_loops.md, "A biased gyro"): not fitted, the composite
-# reads the bias as a growing sensor drift and flies into it (RMS 10.1, 13.8,
-# 9.8 deg, surfaces at their limits on 44% of the steps); fitted over its
-# healthy period (fault.estimate_gyro_bias) it flies as with an unbiased gyro.
+# (seed 1, docs/closed_loops.md, "A biased gyro"): the composite fits it over
+# its healthy period (fault.estimate_gyro_bias, the presets' choice) and flies
+# as with an unbiased gyro; without the fit it reads the bias as a growing
+# sensor drift and flies into it (RMS 10.1, 13.8, 9.8 deg, surfaces at their
+# limits on 44% of the steps).
 GYRO_BIAS = ["--aircraft", "c172x", *SCENARIO, "--gyro-bias", "1,-1,0.5"]
 
 
-def test_a_gyro_bias_is_flown_into_unless_the_composite_fits_it(client):
+def test_a_gyro_bias_is_fitted_and_without_the_fit_flown_into(client):
     args = jsbsim_loop.parser().parse_args(GYRO_BIAS)
     biased = cl.scenario_from_args(args)
+    assert biased.gyro_bias_fit
     template = jsbsim_loop.Template(args, biased)
-    unfitted = cl.metrics(cl.fly(client, "composite", template, biased), biased)
-    fitting = dataclasses.replace(biased, estimate_gyro_bias=True)
-    fitted = cl.metrics(cl.fly(client, "composite", template, fitting), fitting)
+    fitted = cl.metrics(cl.fly(client, "composite", template, biased), biased)
+    unfitting = dataclasses.replace(biased, gyro_bias_fit=False)
+    unfitted = cl.metrics(cl.fly(client, "composite", template, unfitting), unfitting)
     assert max(unfitted["rms_tracking_error_deg"].values()) > 5.0, unfitted["rms_tracking_error_deg"]
     assert not fitted["lost_control"], fitted["lost_reason"]
     assert not fitted["chattering"], fitted["command_reversals_per_s"]

@@ -211,10 +211,11 @@ pub struct FaultObserverConfig {
     /// held meanwhile. 0 starts from a single sample.
     #[serde(default = "default_reference_window")]
     pub reference_window: f64,
-    /// Fit the rate gyro's constant bias over the first healthy period and
-    /// take it off every gyro sample after it (`fault_observer.rs`): without
-    /// it a gyro bias reads as a sensor drift that grows without bound.
-    /// Needs `reference_window > 0`. Off in configurations stored before it.
+    /// Fit the rate gyro's constant bias over the first healthy period and,
+    /// when it stands out of the stated sensor noise, take it off every gyro
+    /// sample after it (`fault_observer.rs`): without it a gyro bias reads
+    /// as a sensor drift that grows without bound. Needs `reference_window >
+    /// 0`. On in the presets; off in configurations stored before it.
     #[serde(default)]
     pub estimate_gyro_bias: bool,
 }

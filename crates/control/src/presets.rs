@@ -135,7 +135,7 @@ fn composite_underived() -> CompositeConfig {
             epsilon: Axes::splat(0.01),
             rate: Axes::splat(10.0),
             reference_window: 2.0,
-            estimate_gyro_bias: false,
+            estimate_gyro_bias: true,
         },
         disturbance: DisturbanceObserverConfig {
             kinematic_enabled: false,

@@ -58,10 +58,10 @@ pub struct SimulateArgs {
     /// Constant rate-gyro bias, deg/s, on the body rates P,Q,R; none by default.
     #[arg(long, value_name = "P,Q,R", value_parser = three_deg)]
     pub gyro_bias: Option<[f64; 3]>,
-    /// The composite fits the gyro's bias over its healthy period
-    /// (`fault.estimate_gyro_bias`, off in the presets).
+    /// The composite does not fit the gyro's bias over its healthy period
+    /// (`fault.estimate_gyro_bias` off; the presets fit it).
     #[arg(long)]
-    pub estimate_gyro_bias: bool,
+    pub no_gyro_bias_fit: bool,
     /// No attitude-sensor drift fault.
     #[arg(long)]
     pub no_fault: bool,
@@ -218,7 +218,7 @@ pub fn run(args: SimulateArgs) -> CliResult {
         .map(|&k| {
             let mut config = config_for(k, &args.preset, &scenario, &model)?;
             if let ControllerConfig::Composite(c) = &mut config {
-                c.fault.estimate_gyro_bias |= args.estimate_gyro_bias;
+                c.fault.estimate_gyro_bias &= !args.no_gyro_bias_fit;
             }
             Ok(config)
         })

@@ -106,8 +106,8 @@ def session_config(kind: str, plant: Plant, scenario: Scenario) -> dict:
             config["bandwidths"] = {"attitude_noise": noise[0], "gyro_noise": max(noise[1] * RATE_NOISE_FACTOR,
                                                                                   DEFAULT_GYRO_NOISE)}
         config["effectiveness"] = {"nominal": _matrix(plant.effectiveness), "trim_airspeed": plant.trim_airspeed}
-        if scenario.estimate_gyro_bias:
-            config["fault"] = {"estimate_gyro_bias": True}
+        if not scenario.gyro_bias_fit:
+            config["fault"] = {"estimate_gyro_bias": False}
         ranges = scenario.clip_ranges()
         unbounded = {"unbounded": True}
         config["sensor_range"] = {

@@ -79,7 +79,7 @@ class Scenario:
     clip_deg: np.ndarray = field(default_factory=lambda: np.array([22.0, 20.0]))
     gyro: bool = True
     gyro_bias_deg_s: Optional[np.ndarray] = None  # constant gyro bias (p, q, r)
-    estimate_gyro_bias: bool = False  # the composite fits it (fault.estimate_gyro_bias)
+    gyro_bias_fit: bool = True  # the composite fits it (fault.estimate_gyro_bias, the presets' choice)
     roll_steps: list = field(default_factory=list)
     pitch_steps: list = field(default_factory=list)
     yaw_steps: list = field(default_factory=list)
@@ -135,7 +135,7 @@ class Scenario:
             "clip_deg": list(map(float, self.clip_deg)) if self.clip else None,
             "gyro": self.gyro,
             "gyro_bias_deg_s": None if self.gyro_bias_deg_s is None else list(map(float, self.gyro_bias_deg_s)),
-            "estimate_gyro_bias": self.estimate_gyro_bias,
+            "gyro_bias_fit": self.gyro_bias_fit,
             "roll_steps_deg": self.roll_steps,
             "pitch_steps_deg": self.pitch_steps,
             "yaw_steps_deg": self.yaw_steps,
@@ -181,8 +181,9 @@ def add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--no-gyro", dest="gyro", action="store_false", help="do not pass the rate gyro to the controller")
     g.add_argument("--gyro-bias", type=parse_triple, default=None, metavar="P,Q,R",
                    help="a constant bias on the gyro's body rates, deg/s (an uncalibrated MEMS gyro)")
-    g.add_argument("--estimate-gyro-bias", action="store_true",
-                   help="the composite fits the gyro's bias over its healthy period (fault.estimate_gyro_bias)")
+    g.add_argument("--no-gyro-bias-fit", dest="gyro_bias_fit", action="store_false",
+                   help="the composite does not fit the gyro's bias over its healthy period (fault.estimate_gyro_bias "
+                        "off; the presets fit it)")
     g.add_argument("--roll-step", type=float, default=20.0, metavar="DEG", help="roll step at t=2 s, deg (default 20)")
     g.add_argument("--pitch-step", type=float, default=5.0, metavar="DEG", help="pitch step at t=2 s, deg (default 5)")
     g.add_argument("--yaw-step", type=float, default=None, metavar="DEG", help="yaw step at t=2 s, deg")
@@ -217,7 +218,7 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
     return Scenario(
         duration=args.duration, rate_hz=args.rate, seed=args.seed, turbulence=args.turbulence,
         gust=args.gust, fault_deg=args.fault, clip=args.clip, gyro=args.gyro,
-        gyro_bias_deg_s=args.gyro_bias, estimate_gyro_bias=args.estimate_gyro_bias,
+        gyro_bias_deg_s=args.gyro_bias, gyro_bias_fit=args.gyro_bias_fit,
         roll_steps=steps("roll", args.roll_step), pitch_steps=steps("pitch", args.pitch_step),
         yaw_steps=steps("yaw", args.yaw_step), yaw_mode=args.yaw_mode, autothrottle=args.autothrottle,
     )

@@ -69,7 +69,7 @@ def test_the_two_composite_presets_differ(sessions):
     [
         ("composite", {"tracking": {"ke1": {"roll": 5.5}}}, ("tracking", "ke1", "roll")),
         ("composite", {"fault": {"rate": {"yaw": 7.25}}}, ("fault", "rate", "yaw")),
-        ("composite", {"fault": {"estimate_gyro_bias": True}}, ("fault", "estimate_gyro_bias")),
+        ("composite", {"fault": {"estimate_gyro_bias": False}}, ("fault", "estimate_gyro_bias")),
         ("backstepping", {"ke2": {"pitch": 11.5}}, ("ke2", "pitch")),
         ("cascade", {"roll": {"p": 0.0625}}, ("roll", "p")),
     ],

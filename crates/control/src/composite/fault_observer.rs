@@ -23,23 +23,41 @@
 //!
 //! A gyro bias `b` would make `a` drift by `R b` a second, which the residual
 //! reads as a sensor drift growing without bound. With `estimate_gyro_bias`
-//! the session's first healthy period also fits it: `a` is propagated with the
-//! raw gyro and, with `Phi(t) = int R(a) dt`, every in-range sample gives one
-//! row of the least-squares problem
+//! the session's first healthy period also fits it: a second `a` is
+//! propagated with the raw gyro beside the averaged reference and, with
+//! `Phi(t) = int R dt` (`R` at the measured attitude), every in-range sample
+//! gives one row of the least-squares problem
 //!
 //!     r(t) = y - s_hat - a = c - Phi(t) b                  (c: a's starting error)
 //!
-//! whose solution restarts `a` at its fitted value `a + c - Phi b` and takes
-//! `b` off every gyro sample from then on. A bias and a drift that ramps from
-//! the start are indistinguishable (both are `y - a` growing), so `b` is
-//! fitted once, in the first period, which must be healthy; later restarts
-//! only re-average the starting point.
+//! The fitted bias is used only when one of its
+//! components stands out of the noise, `|b_i| > FIT_SIGMAS sigma_i`, with
+//! `sigma_i` what the stated sensor noise leaves in it: then `a` restarts at
+//! its fitted value `a + c - Phi b` and `b` comes off every gyro sample from
+//! then on; else the bias is taken as zero and the reference is the averaged
+//! one, exactly as without the fit. A bias and a drift that ramps from the
+//! start are indistinguishable (both are `y - a` growing), so `b` is fitted
+//! once, in the first period, which must be healthy; later restarts only
+//! re-average the starting point.
 
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::angles::{euler_kinematics, wrap_angle};
 use crate::config::FaultObserverConfig;
+
+/// A fitted bias is used when a component exceeds this many of its
+/// standard deviations: a gyro without a bias then stays unfitted on all
+/// but a few runs in 10,000 per axis.
+pub const FIT_SIGMAS: f64 = 4.0;
+
+/// The sensor noise the fit's significance is judged against: the
+/// attitude's standard deviation (rad) and the gyro's (rad/s, per sample).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SensorNoise {
+    pub attitude: f64,
+    pub gyro: f64,
+}
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct FaultObserver {
@@ -61,8 +79,11 @@ pub struct FaultObserver {
     /// Whether the first healthy period has been fitted (`gyro_bias` is final).
     #[serde(default)]
     pub bias_fitted: bool,
-    /// During that period: `Phi = int R(a) dt` and the normal equations of
+    /// During that period: the attitude propagated for the fit, `Phi = int
+    /// R dt`, the attitude `R` was last taken at, and the normal equations of
     /// the fit in (c, b).
+    #[serde(default)]
+    pub fit_reference: Vector3<f64>,
     #[serde(default)]
     pub integral: Matrix3<f64>,
     #[serde(default)]
@@ -84,6 +105,7 @@ impl Default for FaultObserver {
             window_samples: 0.0,
             gyro_bias: Vector3::zeros(),
             bias_fitted: false,
+            fit_reference: Vector3::zeros(),
             integral: Matrix3::zeros(),
             last_attitude: Vector3::zeros(),
             normal: SMatrix::zeros(),
@@ -103,14 +125,15 @@ fn heun(a: &Vector3<f64>, w0: &Vector3<f64>, w1: &Vector3<f64>, dt: f64) -> Vect
 
 impl FaultObserver {
     /// Advances the observer by `dt` with the measurement `y`; `in_range[i]`
-    /// is false while channel i is clipped. Returns whether the fault is
-    /// observable at this step.
+    /// is false while channel i is clipped; `noise` is what the sensors are
+    /// stated to carry. Returns whether the fault is observable at this step.
     pub fn update(
         &mut self,
         cfg: &FaultObserverConfig,
         y: &Vector3<f64>,
         gyro: Option<&Vector3<f64>>,
         in_range: &[bool; 3],
+        noise: &SensorNoise,
         dt: f64,
     ) -> bool {
         let Some(w) = gyro else {
@@ -126,6 +149,7 @@ impl FaultObserver {
             self.window_left = cfg.reference_window;
             self.window_samples = 1.0;
             if fitting {
+                self.fit_reference = self.reference;
                 self.last_attitude = self.measured(y, in_range);
                 self.integral = Matrix3::zeros();
                 self.normal = SMatrix::zeros();
@@ -143,28 +167,19 @@ impl FaultObserver {
             let at = self.measured(y, in_range);
             let before = euler_kinematics(self.last_attitude[0], self.last_attitude[1]);
             let after = euler_kinematics(at[0], at[1]);
-            self.reference += (before * self.last_gyro + after * w) * (0.5 * dt);
-            self.reference[2] = wrap_angle(self.reference[2]);
+            self.fit_reference += (before * self.last_gyro + after * w) * (0.5 * dt);
+            self.fit_reference[2] = wrap_angle(self.fit_reference[2]);
             self.integral += (before + after) * (0.5 * dt);
             self.last_attitude = at;
-        } else {
-            let b = self.gyro_bias;
-            self.reference = heun(&self.reference, &(self.last_gyro - b), &(w - b), dt);
         }
+        let b = self.gyro_bias;
+        self.reference = heun(&self.reference, &(self.last_gyro - b), &(w - b), dt);
         self.last_gyro = *w;
         if self.window_left > 0.0 {
-            // Healthy period: the fault estimate is held while the
-            // reference's starting point (and the bias) are fitted.
+            // Healthy period: the running mean of (y - s_hat - a) corrects
+            // the reference's starting point; the fault estimate is held.
             self.window_left -= dt;
             self.window_samples += 1.0;
-            if fitting {
-                self.accumulate(y, in_range);
-                if self.window_left <= 0.0 {
-                    self.fit();
-                }
-                return true;
-            }
-            // The running mean of (y - s_hat - a) corrects the starting point.
             for i in 0..3 {
                 if in_range[i] {
                     self.reference[i] += wrap_angle(y[i] - self.estimate[i] - self.reference[i])
@@ -172,6 +187,12 @@ impl FaultObserver {
                 }
             }
             self.reference[2] = wrap_angle(self.reference[2]);
+            if fitting {
+                self.accumulate(y, in_range);
+                if self.window_left <= 0.0 {
+                    self.fit(cfg.reference_window, noise, dt);
+                }
+            }
             return true;
         }
         let iota = [cfg.iota.roll, cfg.iota.pitch, cfg.iota.yaw];
@@ -212,7 +233,7 @@ impl FaultObserver {
             if !in_range[i] {
                 continue;
             }
-            let r = wrap_angle(y[i] - self.estimate[i] - self.reference[i]);
+            let r = wrap_angle(y[i] - self.estimate[i] - self.fit_reference[i]);
             let mut h = SVector::<f64, 6>::zeros();
             h[i] = 1.0;
             for j in 0..3 {
@@ -223,20 +244,16 @@ impl FaultObserver {
         }
     }
 
-    /// Solves the fit at the end of the period: the reference restarts at its
-    /// fitted value and the bias comes off the gyro. A channel in range for
-    /// less than half the period fits neither its bias nor (beyond the mean
-    /// of its residual) its starting point: too few rows to tell them apart.
-    fn fit(&mut self) {
+    /// Solves the fit at the end of a period of `window` s at control
+    /// period `dt`. A channel in range for less than half the period fits no
+    /// bias (too few rows to tell it from the starting point). The bias is
+    /// used only if it stands out of the noise (module docs); its standard
+    /// deviation per component is the attitude noise's through the normal
+    /// equations plus the gyro noise's, integrated over the period (the
+    /// slope fitted to a random walk: `sigma_w^2 1.2 dt / window`).
+    fn fit(&mut self, window: f64, noise: &SensorNoise, dt: f64) {
         self.bias_fitted = true;
         let rows = Vector3::from_fn(|i, _| self.normal[(i, i)]);
-        let mean = Vector3::from_fn(|i, _| {
-            if rows[i] > 0.0 {
-                self.moment[i] / rows[i]
-            } else {
-                0.0
-            }
-        });
         let fitted: [bool; 3] = std::array::from_fn(|i| rows[i] >= 0.5 * self.window_samples);
         let (mut normal, mut moment) = (self.normal, self.moment);
         for i in (0..3).filter(|&i| !fitted[i]) {
@@ -247,18 +264,30 @@ impl FaultObserver {
                 moment[k] = 0.0;
             }
         }
-        let solution = normal
-            .cholesky()
-            .map(|c| c.solve(&moment))
-            .filter(|x| x.iter().all(|v| v.is_finite()));
-        let (offset, bias) = match solution {
-            Some(x) => (
-                Vector3::from_fn(|i, _| if fitted[i] { x[i] } else { mean[i] }),
-                Vector3::new(x[3], x[4], x[5]),
-            ),
-            None => (mean, Vector3::zeros()),
+        let Some(cholesky) = normal.cholesky() else {
+            return;
         };
-        self.reference += offset - self.integral * bias;
+        let x = cholesky.solve(&moment);
+        let inverse = cholesky.inverse();
+        let walk = noise.gyro.powi(2) * 1.2 * dt / window;
+        let stands_out = (0..3).any(|i| {
+            let sigma = (noise.attitude.powi(2) * inverse[(3 + i, 3 + i)] + walk).sqrt();
+            fitted[i] && x[3 + i].abs() > FIT_SIGMAS * sigma
+        });
+        if !stands_out || !x.iter().all(|v| v.is_finite()) {
+            return;
+        }
+        let bias = Vector3::new(x[3], x[4], x[5]);
+        let drift = self.integral * bias;
+        // A channel without enough rows keeps the averaged start.
+        let start = Vector3::from_fn(|i, _| {
+            if fitted[i] {
+                self.fit_reference[i] + x[i]
+            } else {
+                self.reference[i]
+            }
+        });
+        self.reference = start - drift;
         self.reference[2] = wrap_angle(self.reference[2]);
         self.gyro_bias = bias;
     }
@@ -269,6 +298,11 @@ mod tests {
     use super::*;
 
     const DT: f64 = 0.01;
+    /// The paper scenario's sensors.
+    const NOISE: SensorNoise = SensorNoise {
+        attitude: 0.05 * crate::angles::DEG,
+        gyro: 0.002,
+    };
 
     /// A manoeuvre through the healthy period and beyond: the true attitude
     /// at `t` and the body rates that fly it.
@@ -294,7 +328,7 @@ mod tests {
         let mut f = FaultObserver::default();
         for k in 0..=(seconds / DT).round() as usize {
             let (x, w) = truth(k as f64 * DT);
-            f.update(&cfg, &x, Some(&(w + bias)), &[true; 3], DT);
+            f.update(&cfg, &x, Some(&(w + bias)), &[true; 3], &NOISE, DT);
         }
         f
     }
@@ -314,6 +348,18 @@ mod tests {
     }
 
     #[test]
+    fn a_gyro_without_a_bias_leaves_everything_as_without_the_fit() {
+        let (with, without) = (
+            fly(true, Vector3::zeros(), 20.0),
+            fly(false, Vector3::zeros(), 20.0),
+        );
+        assert!(with.bias_fitted);
+        assert_eq!(with.gyro_bias, Vector3::zeros());
+        assert_eq!(with.reference, without.reference);
+        assert_eq!(with.estimate, without.estimate);
+    }
+
+    #[test]
     fn without_the_fit_a_gyro_bias_reads_as_a_growing_drift() {
         let bias = Vector3::new(0.02, -0.01, 0.005);
         let early = fly(false, bias, 5.0).estimate;
@@ -328,19 +374,19 @@ mod tests {
         cfg.estimate_gyro_bias = true;
         let bias = Vector3::new(0.01, 0.0, -0.01);
         let mut f = FaultObserver::default();
-        let (x, w) = truth(0.0);
+        let (x, _) = truth(0.0);
         for _ in 0..300 {
-            f.update(&cfg, &x, Some(&(w * 0.0 + bias)), &[true; 3], DT);
+            f.update(&cfg, &x, Some(&bias), &[true; 3], &NOISE, DT);
         }
         let fitted = f.gyro_bias;
         assert!((fitted - bias).amax() < 1e-6);
-        assert!(!f.update(&cfg, &x, None, &[true; 3], DT));
+        assert!(!f.update(&cfg, &x, None, &[true; 3], &NOISE, DT));
         // Back with a gyro: a new healthy period averages the starting point
         // again, but a drift now could pass for a bias, so the fit stays.
         let drift = Vector3::new(0.001, 0.0, 0.0);
         for k in 0..300 {
             let y = x + drift * (k as f64 * DT);
-            f.update(&cfg, &y, Some(&bias), &[true; 3], DT);
+            f.update(&cfg, &y, Some(&bias), &[true; 3], &NOISE, DT);
         }
         assert_eq!(f.gyro_bias, fitted);
     }
@@ -353,7 +399,7 @@ mod tests {
         let y = Vector3::new(0.0, 0.05, 0.3);
         let bias = Vector3::new(0.01, -0.02, 0.01);
         for _ in 0..300 {
-            f.update(&cfg, &y, Some(&bias), &[false, true, true], DT);
+            f.update(&cfg, &y, Some(&bias), &[false, true, true], &NOISE, DT);
         }
         assert!(f.bias_fitted);
         assert_eq!(f.gyro_bias[0], 0.0, "roll had no rows: {:?}", f.gyro_bias);

@@ -45,7 +45,7 @@ use serde::{Deserialize, Serialize};
 use self::auxiliary::Auxiliary;
 use self::disturbance_observer::DisturbanceObserver;
 use self::effectiveness::Effectiveness;
-use self::fault_observer::FaultObserver;
+use self::fault_observer::{FaultObserver, SensorNoise};
 use self::rbf::{Adaptation, RbfNetworks};
 use self::state_observer::{Clipped, ObserverDrive, StateObserver, innovation};
 use crate::angles::{euler_kinematics, euler_kinematics_inverse, wrap_angle, wrap_vector};
@@ -167,9 +167,13 @@ impl CompositeState {
             self.initialised = true;
         }
 
-        let fault_observable = self
-            .fault
-            .update(&cfg.fault, &y, input.gyro.as_ref(), &gate, dt);
+        let noise = SensorNoise {
+            attitude: cfg.bandwidths.attitude_noise,
+            gyro: cfg.bandwidths.gyro_noise,
+        };
+        let fault_observable =
+            self.fault
+                .update(&cfg.fault, &y, input.gyro.as_ref(), &gate, &noise, dt);
         // Everything else reads the gyro with its fitted bias taken off.
         let corrected = self.corrected_gyro(input);
         let gyro = corrected.as_ref();

@@ -482,8 +482,9 @@ class FaultObserverConfig(_message.Message):
     attitude is averaged, s.
     """
     estimate_gyro_bias: _builtins.bool
-    """Fit the rate gyro's constant bias over the first healthy period and take
-    it off every gyro sample after it; needs reference_window > 0.
+    """Fit the rate gyro's constant bias over the first healthy period and, when
+    it stands out of the stated sensor noise, take it off every gyro sample
+    after it; needs reference_window > 0. On in the presets.
     """
     @_builtins.property
     def iota(self) -> Global___Axes: ...
