@@ -110,6 +110,8 @@ struct Propagated {
     fault_observable: bool,
     ytil: Vector3<f64>,
     scale: f64,
+    /// The step's gyro rates less the bias the fault observer has fitted.
+    gyro: Option<Vector3<f64>>,
 }
 
 impl Law for CompositeState {
@@ -148,11 +150,6 @@ impl Law for CompositeState {
 }
 
 impl CompositeState {
-    /// The step's gyro rates less the bias the fault observer has fitted.
-    fn corrected_gyro(&self, input: &StepInput) -> Option<Vector3<f64>> {
-        input.gyro.map(|w| w - self.fault.gyro_bias)
-    }
-
     /// Propagates every estimate over the past interval with the command
     /// that acted over it, then adapts the NN terms at the new estimates.
     fn propagate(&mut self, cfg: &CompositeConfig, input: &StepInput) -> Propagated {
@@ -175,7 +172,7 @@ impl CompositeState {
             self.fault
                 .update(&cfg.fault, &y, input.gyro.as_ref(), &gate, &noise, dt);
         // Everything else reads the gyro with its fitted bias taken off.
-        let corrected = self.corrected_gyro(input);
+        let corrected = input.gyro.map(|w| w - self.fault.gyro_bias);
         let gyro = corrected.as_ref();
         let s_hat = self.fault.estimate;
         let x1_prev = self.observer.x1_hat;
@@ -252,14 +249,14 @@ impl CompositeState {
             fault_observable,
             ytil,
             scale,
+            gyro: corrected,
         }
     }
 
     /// The command-filtered backstepping law on the propagated estimates.
     fn command(&mut self, cfg: &CompositeConfig, input: &StepInput, p: &Propagated) -> StepOutput {
         let dt = input.dt;
-        let corrected = self.corrected_gyro(input);
-        let gyro = corrected.as_ref();
+        let gyro = p.gyro.as_ref();
         let (x1_hat, x2_hat) = (self.observer.x1_hat, self.observer.x2_hat);
         let (nn1, nn2, ytil) = (self.nn1, self.nn2, p.ytil);
 
