@@ -16,7 +16,7 @@ use serde::{Deserialize, Serialize};
 use crate::angles::{euler_kinematics, euler_kinematics_inverse, wrap_vector};
 use crate::command_filter::Differentiator;
 use crate::config::BacksteppingConfig;
-use crate::controller::Law;
+use crate::controller::{Law, saved_whole};
 use crate::model::airspeed_scale;
 use crate::saturation::saturate;
 use crate::step::{Estimates, StepInput, StepOutput};
@@ -32,6 +32,7 @@ pub struct BacksteppingState {
 
 impl Law for BacksteppingState {
     type Config = BacksteppingConfig;
+    saved_whole!();
 
     fn initial(_: &BacksteppingConfig) -> Self {
         Self::default()

@@ -33,7 +33,7 @@ use serde::{Deserialize, Serialize};
 use crate::angles::{euler_kinematics_inverse, wrap_angle};
 use crate::command_filter::Differentiator;
 use crate::config::{CascadeConfig, RateLoopAxis, YawMode};
-use crate::controller::Law;
+use crate::controller::{Law, saved_whole};
 use crate::step::{Estimates, StepInput, StepOutput};
 use crate::yaw_reference::{GRAVITY, YawReference, coordinated_turn_rate};
 
@@ -77,6 +77,7 @@ impl Default for CascadeState {
 
 impl Law for CascadeState {
     type Config = CascadeConfig;
+    saved_whole!();
 
     fn initial(_: &CascadeConfig) -> Self {
         Self::default()

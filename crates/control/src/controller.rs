@@ -21,19 +21,68 @@ use crate::{Error, Result};
 
 /// A control law: its state, how it starts, and one step of it.
 // Public only in name: this module is private, so no other crate implements it.
-pub trait Law: Copy {
+pub trait Law: Clone {
     type Config: Copy;
+    /// Room for what a step may change, to put back if the step fails. It
+    /// starts empty (`Default`, nothing written) in the stepping frame and
+    /// `save` fills it in place: a state of some kilobytes is copied once,
+    /// never moved.
+    type Saved: Default;
     fn initial(config: &Self::Config) -> Self;
+    fn save(&self, saved: &mut Self::Saved);
+    fn restore(&mut self, saved: &Self::Saved);
+    /// The state laid out for `config`, after it was read from a checkpoint
+    /// or snapshot (which may store more than the configuration uses).
+    fn conform(self, _config: &Self::Config) -> Self {
+        self
+    }
     /// Advances the state by one validated step and returns the output;
     /// the caller commits the state only if the output is finite.
     fn advance(&mut self, config: &Self::Config, input: &StepInput) -> StepOutput;
 }
 
+/// `save` and `restore` of a law whose whole state is `Copy`: the state.
+macro_rules! saved_whole {
+    () => {
+        type Saved = Option<Self>;
+        fn save(&self, saved: &mut Option<Self>) {
+            *saved = Some(*self);
+        }
+        fn restore(&mut self, saved: &Option<Self>) {
+            if let Some(saved) = saved {
+                *self = *saved;
+            }
+        }
+    };
+}
+pub(crate) use saved_whole;
+
 /// One controller of law `L`: its configuration and its state.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(
+    from = "Stored<L>",
+    bound(deserialize = "L: Deserialize<'de>, L::Config: Deserialize<'de>")
+)]
 pub struct Instance<L: Law> {
     config: L::Config,
     state: L,
+}
+
+/// An `Instance` as read, before its state is laid out for its configuration.
+#[derive(Deserialize)]
+#[serde(bound(deserialize = "L: Deserialize<'de>, L::Config: Deserialize<'de>"))]
+struct Stored<L: Law> {
+    config: L::Config,
+    state: L,
+}
+
+impl<L: Law> From<Stored<L>> for Instance<L> {
+    fn from(s: Stored<L>) -> Self {
+        Self {
+            state: s.state.conform(&s.config),
+            config: s.config,
+        }
+    }
 }
 
 impl<L: Law> Instance<L> {
@@ -50,11 +99,13 @@ impl<L: Law> Instance<L> {
 
     /// Runs the law on the state in place, with a copy to fall back on:
     /// a non-finite output, or a panic inside the law, puts the copy back.
-    /// (One 4 KB copy per step for the composite; stepping a copy and
-    /// writing it back took two.)
+    /// (For the composite, its ~2 KB of estimates and the weights in use;
+    /// stepping a copy and writing it back took two copies.)
     fn step(&mut self, input: &StepInput) -> Result<StepOutput> {
+        let mut saved = L::Saved::default();
+        self.state.save(&mut saved);
         let mut step = Rollback {
-            saved: self.state,
+            saved: &saved,
             slot: &mut self.state,
             keep: false,
         };
@@ -70,22 +121,23 @@ impl<L: Law> Instance<L> {
 /// The state before a step, written back when dropped unless the step is
 /// kept: on an error return and while unwinding from a panic alike, so a
 /// session that panicked keeps (and checkpoints) its last good state.
-struct Rollback<'a, L: Copy> {
-    saved: L,
+struct Rollback<'a, L: Law> {
+    saved: &'a L::Saved,
     slot: &'a mut L,
     keep: bool,
 }
 
-impl<L: Copy> Drop for Rollback<'_, L> {
+impl<L: Law> Drop for Rollback<'_, L> {
     fn drop(&mut self) {
         if !self.keep {
-            *self.slot = self.saved;
+            self.slot.restore(self.saved);
         }
     }
 }
 
-// Variants are stored inline on purpose: a session's controller lives in one
-// fixed-size block with no pointer to chase and no allocation.
+// Variants are stored inline on purpose: a session's controller is one
+// block with no pointer to chase, but for the composite's RBF weights,
+// allocated with the session at the size its configuration uses.
 #[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum Controller {
@@ -180,6 +232,7 @@ mod tests {
 
     impl Law for Counting {
         type Config = StepOutput;
+        saved_whole!();
         fn initial(_: &StepOutput) -> Self {
             Counting { steps: 0 }
         }

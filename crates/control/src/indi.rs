@@ -28,7 +28,7 @@ use serde::{Deserialize, Serialize};
 use crate::angles::{euler_kinematics, euler_kinematics_inverse, wrap_vector};
 use crate::command_filter::Differentiator;
 use crate::config::IndiConfig;
-use crate::controller::Law;
+use crate::controller::{Law, saved_whole};
 use crate::low_pass::LowPass;
 use crate::model::airspeed_scale;
 use crate::saturation::saturate;
@@ -58,6 +58,7 @@ fn leak(x: &Vector3<f64>, a: &Vector3<f64>, k: &Vector3<f64>, dt: f64) -> Vector
 
 impl Law for IndiState {
     type Config = IndiConfig;
+    saved_whole!();
 
     fn initial(_: &IndiConfig) -> Self {
         Self::default()

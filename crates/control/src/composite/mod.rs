@@ -46,7 +46,7 @@ use self::auxiliary::Auxiliary;
 use self::disturbance_observer::DisturbanceObserver;
 use self::effectiveness::Effectiveness;
 use self::fault_observer::{FaultObserver, SensorNoise};
-use self::rbf::{Adaptation, RbfNetworks};
+use self::rbf::{Adaptation, Layout, RbfNetworks, SavedWeights};
 use self::state_observer::{Clipped, ObserverDrive, StateObserver, innovation};
 use crate::angles::{euler_kinematics, euler_kinematics_inverse, wrap_angle, wrap_vector};
 use crate::command_filter::{Differentiator, FirstOrderFilter, OutputFilter};
@@ -77,13 +77,15 @@ fn kinematics(cfg: &KinematicsConfig, x1: &Vector3<f64>) -> (Matrix3<f64>, Matri
     }
 }
 
-/// Everything the composite controller remembers between steps.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct CompositeState {
+/// Everything the composite controller remembers between steps, with the
+/// RBF weights as `N`: the session's `RbfNetworks`, or the copy a step
+/// keeps to roll back to (`Saved`). Every other part is `Copy`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CompositeStateOf<N> {
     initialised: bool,
     initialised_command: bool,
     observer: StateObserver,
-    networks: RbfNetworks,
+    networks: N,
     fault: FaultObserver,
     kinematic_do: DisturbanceObserver,
     dynamic_do: DisturbanceObserver,
@@ -105,6 +107,49 @@ pub struct CompositeState {
     nn2: Vector3<f64>,
 }
 
+pub type CompositeState = CompositeStateOf<RbfNetworks>;
+
+/// A step's copy to roll back to: the estimates and the weights in use.
+#[derive(Default)]
+pub struct Saved {
+    estimates: Option<CompositeStateOf<()>>,
+    weights: SavedWeights,
+}
+
+/// The layers the configuration uses: a layer whose output weights A are
+/// all zero has no effect, so it is neither stored nor adapted.
+fn layout(cfg: &CompositeConfig) -> Layout {
+    let used = |a: &crate::config::Axes| a.vector() != Vector3::zeros();
+    Layout::new(&cfg.rbf, [used(&cfg.observer.a1), used(&cfg.observer.a2)])
+}
+
+impl<N> CompositeStateOf<N> {
+    /// The same state with the weights `networks`.
+    fn with_networks<M>(&self, networks: M) -> CompositeStateOf<M> {
+        CompositeStateOf {
+            initialised: self.initialised,
+            initialised_command: self.initialised_command,
+            observer: self.observer,
+            networks,
+            fault: self.fault,
+            kinematic_do: self.kinematic_do,
+            dynamic_do: self.dynamic_do,
+            auxiliary: self.auxiliary,
+            alpha: self.alpha,
+            reference: self.reference,
+            effectiveness: self.effectiveness,
+            output: self.output,
+            yaw: self.yaw,
+            reference_rates: self.reference_rates,
+            reference_acceleration: self.reference_acceleration,
+            u: self.u,
+            sat_u: self.sat_u,
+            nn1: self.nn1,
+            nn2: self.nn2,
+        }
+    }
+}
+
 /// The estimates at the end of the propagation, as the command needs them.
 struct Propagated {
     fault_observable: bool,
@@ -116,13 +161,14 @@ struct Propagated {
 
 impl Law for CompositeState {
     type Config = CompositeConfig;
+    type Saved = Saved;
 
     fn initial(cfg: &CompositeConfig) -> Self {
         Self {
             initialised: false,
             initialised_command: false,
             observer: StateObserver::default(),
-            networks: RbfNetworks::default(),
+            networks: RbfNetworks::new(layout(cfg)),
             fault: FaultObserver::default(),
             kinematic_do: DisturbanceObserver::default(),
             dynamic_do: DisturbanceObserver::default(),
@@ -139,6 +185,24 @@ impl Law for CompositeState {
             nn1: Vector3::zeros(),
             nn2: Vector3::zeros(),
         }
+    }
+
+    fn save(&self, saved: &mut Saved) {
+        saved.estimates = Some(self.with_networks(()));
+        self.networks.save(&mut saved.weights);
+    }
+
+    fn restore(&mut self, saved: &Saved) {
+        if let Some(estimates) = &saved.estimates {
+            let mut networks = std::mem::take(&mut self.networks);
+            networks.restore(&saved.weights);
+            *self = estimates.with_networks(networks);
+        }
+    }
+
+    fn conform(mut self, cfg: &CompositeConfig) -> Self {
+        self.networks = self.networks.conform(layout(cfg));
+        self
     }
 
     fn advance(&mut self, cfg: &CompositeConfig, input: &StepInput) -> StepOutput {
@@ -236,8 +300,6 @@ impl CompositeState {
         let adaptation = Adaptation {
             err1: &ytil,
             err2: &rate_err,
-            use1: a1 != Vector3::zeros(),
-            use2: a2 != Vector3::zeros(),
         };
         let (w1_phi, w2_phi) =
             self.networks
