@@ -98,8 +98,14 @@ pub struct Page {
     pub total: usize,
 }
 
+/// A session as the map holds it. Boxed: the table keeps spare buckets
+/// (its load stays between about 45% and 87%), and with the ~4 KB slot in
+/// the bucket those spares were resident memory too: about 1,200 bytes per
+/// session at 20,000 sessions (docs/benchmarks.md, "Session memory").
+type Held = Box<Mutex<Slot>>;
+
 pub struct SessionStore {
-    sessions: DashMap<Arc<str>, Mutex<Slot>>,
+    sessions: DashMap<Arc<str>, Held>,
     index: RwLock<BTreeSet<Arc<str>>>,
     count: AtomicUsize,
     config: StoreConfig,
@@ -204,7 +210,7 @@ impl SessionStore {
         if rewrite {
             self.checkpoint(&mut slot);
         }
-        self.sessions.insert(id.clone(), Mutex::new(slot));
+        self.sessions.insert(id.clone(), Box::new(Mutex::new(slot)));
         self.index
             .write()
             .unwrap_or_else(PoisonError::into_inner)
@@ -401,7 +407,7 @@ impl SessionStore {
 
     /// A new session's slot, its first checkpoint written (create and
     /// restore: nothing of it is durable yet).
-    fn admitted(&self, id: Arc<str>, session: Session, lease: Option<Lease>) -> Mutex<Slot> {
+    fn admitted(&self, id: Arc<str>, session: Session, lease: Option<Lease>) -> Held {
         let mut slot = Slot {
             id,
             session,
@@ -409,7 +415,7 @@ impl SessionStore {
             logged: 0,
         };
         self.checkpoint(&mut slot);
-        Mutex::new(slot)
+        Box::new(Mutex::new(slot))
     }
 
     /// Hands the whole session to the journal (its log restarts).
