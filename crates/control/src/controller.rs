@@ -7,6 +7,8 @@
 //! unchanged. No randomness, no clock: identical inputs give
 //! identical outputs. The whole controller is serde-serialisable for snapshots.
 
+use std::sync::Arc;
+
 use serde::{Deserialize, Serialize};
 
 use crate::backstepping::BacksteppingState;
@@ -61,10 +63,15 @@ pub(crate) use saved_whole;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(
     from = "Stored<L>",
-    bound(deserialize = "L: Deserialize<'de>, L::Config: Deserialize<'de>")
+    bound(
+        serialize = "L: Serialize, L::Config: Serialize",
+        deserialize = "L: Deserialize<'de>, L::Config: Deserialize<'de>"
+    )
 )]
 pub struct Instance<L: Law> {
-    config: L::Config,
+    /// Never changed after creation, so sessions configured alike can hold
+    /// one copy (`Controller::share_config`); serialised as the value.
+    config: Arc<L::Config>,
     state: L,
 }
 
@@ -80,7 +87,7 @@ impl<L: Law> From<Stored<L>> for Instance<L> {
     fn from(s: Stored<L>) -> Self {
         Self {
             state: s.state.conform(&s.config),
-            config: s.config,
+            config: Arc::new(s.config),
         }
     }
 }
@@ -89,8 +96,20 @@ impl<L: Law> Instance<L> {
     fn new(config: L::Config) -> Self {
         Self {
             state: L::initial(&config),
-            config,
+            config: Arc::new(config),
         }
+    }
+
+    /// `template`'s configuration in place of this one, if they are equal.
+    fn share_config(&mut self, template: &Self) -> bool
+    where
+        L::Config: PartialEq,
+    {
+        let same = *self.config == *template.config;
+        if same {
+            self.config = Arc::clone(&template.config);
+        }
+        same
     }
 
     fn reset(&mut self) {
@@ -136,8 +155,9 @@ impl<L: Law> Drop for Rollback<'_, L> {
 }
 
 // Variants are stored inline on purpose: a session's controller is one
-// block with no pointer to chase, but for the composite's RBF weights,
-// allocated with the session at the size its configuration uses.
+// block, with two pointers out of it: its configuration, shared by the
+// sessions configured alike, and the composite's RBF weights, allocated
+// with the session at the size its configuration uses.
 #[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum Controller {
@@ -174,10 +194,41 @@ impl Controller {
 
     pub fn config(&self) -> ControllerConfig {
         match self {
-            Controller::Composite(c) => ControllerConfig::Composite(c.config),
-            Controller::Backstepping(c) => ControllerConfig::Backstepping(c.config),
-            Controller::Cascade(c) => ControllerConfig::Cascade(c.config),
-            Controller::Indi(c) => ControllerConfig::Indi(c.config),
+            Controller::Composite(c) => ControllerConfig::Composite(*c.config),
+            Controller::Backstepping(c) => ControllerConfig::Backstepping(*c.config),
+            Controller::Cascade(c) => ControllerConfig::Cascade(*c.config),
+            Controller::Indi(c) => ControllerConfig::Indi(*c.config),
+        }
+    }
+
+    /// Holds `template`'s configuration instead of its own when the two are
+    /// equal (`false`, and nothing changes, when they are not): a swarm
+    /// created from one preset then keeps one copy of it (1.3 KB for the
+    /// composite) rather than one per session. Equality is `PartialEq`'s,
+    /// which takes 0.0 for -0.0: a caller that promises bit-identical
+    /// sessions compares the encodings first.
+    pub fn share_config(&mut self, template: &Controller) -> bool {
+        match (self, template) {
+            (Controller::Composite(c), Controller::Composite(t)) => c.share_config(t),
+            (Controller::Backstepping(c), Controller::Backstepping(t)) => c.share_config(t),
+            (Controller::Cascade(c), Controller::Cascade(t)) => c.share_config(t),
+            (Controller::Indi(c), Controller::Indi(t)) => c.share_config(t),
+            _ => false,
+        }
+    }
+
+    /// Whether the two hold one copy of their configuration.
+    pub fn shares_config_with(&self, other: &Controller) -> bool {
+        match (self, other) {
+            (Controller::Composite(c), Controller::Composite(o)) => {
+                Arc::ptr_eq(&c.config, &o.config)
+            }
+            (Controller::Backstepping(c), Controller::Backstepping(o)) => {
+                Arc::ptr_eq(&c.config, &o.config)
+            }
+            (Controller::Cascade(c), Controller::Cascade(o)) => Arc::ptr_eq(&c.config, &o.config),
+            (Controller::Indi(c), Controller::Indi(o)) => Arc::ptr_eq(&c.config, &o.config),
+            _ => false,
         }
     }
 
@@ -274,5 +325,69 @@ mod tests {
         assert_eq!(law.state.steps, 1);
         law.step(&input(0.01)).unwrap();
         assert_eq!(law.state.steps, 2);
+    }
+
+    /// A roll and yaw oscillation towards a bank step, gyro given.
+    fn flown(k: usize) -> StepInput {
+        let t = k as f64 * 0.01;
+        StepInput {
+            attitude: Vector3::new(0.3 * t.sin(), 0.05, 0.1 * t.cos()),
+            gyro: Some(Vector3::new(0.3 * t.cos(), 0.0, -0.1 * t.sin())),
+            reference: Vector3::new(0.35, 0.0, 0.0),
+            ..input(0.01)
+        }
+    }
+
+    fn composite(preset_name: &str) -> Controller {
+        Controller::new(&preset(ControllerKind::Composite, preset_name).unwrap()).unwrap()
+    }
+
+    #[test]
+    fn the_composite_puts_back_its_estimates_and_weights_as_saved() {
+        for name in ["default", "paper"] {
+            let Controller::Composite(mut c) = composite(name) else {
+                panic!("a composite preset");
+            };
+            for k in 0..200 {
+                c.step(&flown(k)).unwrap();
+            }
+            let before = c.state.clone();
+            let mut saved = Default::default();
+            c.state.save(&mut saved);
+            for k in 200..210 {
+                c.step(&flown(k)).unwrap();
+            }
+            assert_ne!(c.state, before, "{name}: the steps changed nothing");
+            c.state.restore(&saved);
+            assert_eq!(c.state, before, "{name}");
+        }
+    }
+
+    #[test]
+    fn sessions_configured_alike_share_one_configuration_and_step_alike() {
+        let (mut a, mut b) = (composite("default"), composite("default"));
+        assert!(!b.shares_config_with(&a));
+        assert!(b.share_config(&a));
+        assert!(b.shares_config_with(&a));
+        for k in 0..100 {
+            assert_eq!(a.step(&flown(k)).unwrap(), b.step(&flown(k)).unwrap());
+        }
+        b.reset();
+        assert!(b.shares_config_with(&a), "a reset keeps the configuration");
+        // Read back from a snapshot, it holds its own copy until shared again.
+        let mut read: Controller =
+            serde_json::from_str(&serde_json::to_string(&a).unwrap()).unwrap();
+        assert_eq!(read, a);
+        assert!(!read.shares_config_with(&a));
+        assert!(read.share_config(&a));
+
+        let mut other = composite("paper");
+        assert!(!other.share_config(&a), "another configuration");
+        assert!(!other.shares_config_with(&a));
+        let mut cascade =
+            Controller::new(&preset(ControllerKind::Cascade, "default").unwrap()).unwrap();
+        assert!(!cascade.share_config(&a), "another kind");
+        let config = cascade.config();
+        assert!(Controller::new(&config).unwrap().share_config(&cascade));
     }
 }

@@ -11,10 +11,13 @@
 //!
 //! Validation of the result is `Controller::new`'s, once.
 
-use std::collections::HashMap;
-use std::sync::{LazyLock, Mutex, PoisonError};
+use std::collections::BTreeMap;
+use std::sync::{Mutex, MutexGuard, PoisonError};
 
-use skyhold_control::{AirframeModel, ControllerConfig, ControllerKind, Error, FieldViolation};
+use serde::Serialize;
+use skyhold_control::{
+    AirframeModel, Controller, ControllerConfig, ControllerKind, Error, FieldViolation,
+};
 
 fn violations(err: Error, prefix: &str) -> Vec<FieldViolation> {
     match err.prefixed(prefix) {
@@ -59,9 +62,39 @@ pub fn resolve(
     (Some(config), found)
 }
 
-/// Most configurations derived since the start that are kept; past it the
-/// memo starts again (a few KB each).
-const DERIVED_CAPACITY: usize = 256;
+/// Most entries a memo keeps (a few KB each); past it, it starts again.
+const MEMO_CAPACITY: usize = 256;
+
+/// What was made of a value, by the value's CBOR bytes (floats encoded
+/// without loss, so equal keys are equal bits), at most `MEMO_CAPACITY`.
+struct Memo<V> {
+    entries: Mutex<BTreeMap<Vec<u8>, V>>,
+}
+
+impl<V> Memo<V> {
+    const fn new() -> Self {
+        Self {
+            entries: Mutex::new(BTreeMap::new()),
+        }
+    }
+
+    fn key(value: &impl Serialize) -> Vec<u8> {
+        let mut key = Vec::new();
+        ciborium::into_writer(value, &mut key).expect("a configuration always encodes");
+        key
+    }
+
+    fn entries(&self) -> MutexGuard<'_, BTreeMap<Vec<u8>, V>> {
+        self.entries.lock().unwrap_or_else(PoisonError::into_inner)
+    }
+
+    fn keep(entries: &mut BTreeMap<Vec<u8>, V>, key: Vec<u8>, value: V) {
+        if entries.len() >= MEMO_CAPACITY {
+            entries.clear();
+        }
+        entries.insert(key, value);
+    }
+}
 
 /// `ControllerConfig::derive_gains`, remembered per configuration and
 /// airframe. The derivation checks every loop's discrete stability over
@@ -74,23 +107,33 @@ fn derive_gains(
     config: &mut ControllerConfig,
     airframe: Option<&AirframeModel>,
 ) -> Result<(), Error> {
-    static DERIVED: LazyLock<Mutex<HashMap<Vec<u8>, ControllerConfig>>> =
-        LazyLock::new(Default::default);
-    let mut key = Vec::new();
-    ciborium::into_writer(&(&*config, airframe), &mut key).expect("a configuration always encodes");
-    let memo = || DERIVED.lock().unwrap_or_else(PoisonError::into_inner);
-    if let Some(derived) = memo().get(&key) {
+    static DERIVED: Memo<ControllerConfig> = Memo::new();
+    let key = Memo::<ControllerConfig>::key(&(&*config, airframe));
+    if let Some(derived) = DERIVED.entries().get(&key) {
         *config = derived.clone();
         return Ok(());
     }
     let natural = airframe.map(AirframeModel::natural_dynamics);
     config.derive_gains(natural.as_ref())?;
-    let mut memo = memo();
-    if memo.len() >= DERIVED_CAPACITY {
-        memo.clear();
-    }
-    memo.insert(key, config.clone());
+    Memo::keep(&mut DERIVED.entries(), key, config.clone());
     Ok(())
+}
+
+/// One copy of each configuration in use: a session's controller takes the
+/// configuration of an earlier one configured bit for bit alike
+/// (`Controller::share_config`), so a swarm created from one preset holds
+/// it once rather than 1.3 KB per session (docs/benchmarks.md, "Session
+/// memory"). Called for every session made, created or restored.
+pub fn share_config(controller: &mut Controller) {
+    static IN_USE: Memo<Controller> = Memo::new();
+    let key = Memo::<Controller>::key(&controller.config());
+    let mut templates = IN_USE.entries();
+    match templates.get(&key) {
+        Some(template) => {
+            controller.share_config(template);
+        }
+        None => Memo::keep(&mut templates, key, controller.clone()),
+    }
 }
 
 #[cfg(test)]
@@ -127,5 +170,28 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn sessions_configured_bit_for_bit_alike_share_their_configuration() {
+        let made = |edit: &dyn Fn(&mut ControllerConfig)| {
+            let mut config = skyhold_control::preset(ControllerKind::Composite, "").unwrap();
+            edit(&mut config);
+            let mut controller = Controller::new(&config).unwrap();
+            share_config(&mut controller);
+            controller
+        };
+        let first = made(&|_| {});
+        let second = made(&|_| {});
+        assert!(second.shares_config_with(&first));
+        // -0.0 equals 0.0 but is other bits: not the same configuration.
+        let signed = made(&|c| {
+            if let ControllerConfig::Composite(c) = c {
+                assert_eq!(c.observer.a1.roll, 0.0);
+                c.observer.a1.roll = -0.0;
+            }
+        });
+        assert!(!signed.shares_config_with(&first));
+        assert!(made(&|_| {}).shares_config_with(&first));
     }
 }

@@ -82,9 +82,10 @@ impl Session {
     pub fn new(
         id: String,
         preset: String,
-        controller: Controller,
+        mut controller: Controller,
         owner: Option<Arc<str>>,
     ) -> Self {
+        super::configure::share_config(&mut controller);
         Self {
             id,
             preset,
@@ -269,10 +270,12 @@ impl Session {
         }
         Controller::new(&snapshot.controller.config())
             .map_err(|e| Error::from(e).prefixed("config"))?;
+        let mut controller = snapshot.controller;
+        super::configure::share_config(&mut controller);
         Ok(Self {
             id: snapshot.id,
             preset: snapshot.preset,
-            controller: snapshot.controller,
+            controller,
             step_count: snapshot.step_count,
             last: snapshot.last,
             last_used: Instant::now(),

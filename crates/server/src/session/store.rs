@@ -99,9 +99,9 @@ pub struct Page {
 }
 
 /// A session as the map holds it. Boxed: the table keeps spare buckets
-/// (its load stays between about 45% and 87%), and with the ~4 KB slot in
-/// the bucket those spares were resident memory too: about 1,200 bytes per
-/// session at 20,000 sessions (docs/benchmarks.md, "Session memory").
+/// (its load stays between about 45% and 87%), and with the slot itself in
+/// the bucket, some kilobytes, those spares were resident memory too
+/// (docs/benchmarks.md, "Session memory").
 type Held = Box<Mutex<Slot>>;
 
 pub struct SessionStore {
