@@ -207,8 +207,8 @@ impl RbfNetworks {
     }
 
     /// The `n` weights of `layer` for `axis`, if the layer is stored. The
-    /// layout is the configuration's (`conform`), so `n` fits; `get` only
-    /// keeps a state that was not from indexing out of it.
+    /// layout is the configuration's (`conform`), so `n` fits; should a
+    /// state ever not be, `get` leaves the layer out rather than index past.
     fn slot(&mut self, layer: usize, axis: usize, n: usize) -> Option<&mut [f64]> {
         let start = self.layout.start(layer, axis)?;
         self.weights.get_mut(start..start + n)
