@@ -35,28 +35,61 @@ fn guarded_cos(theta: f64) -> f64 {
     }
 }
 
-/// R(phi, theta): Euler rates = R * body rates.
-///
-///     [1  sin(phi) tan(theta)  cos(phi) tan(theta)]
-///     [0  cos(phi)            -sin(phi)           ]
-///     [0  sin(phi)/cos(theta)  cos(phi)/cos(theta)]
+/// The sines and cosines both matrices are made of, computed once.
+struct Trig {
+    sp: f64,
+    cp: f64,
+    st: f64,
+    ct: f64,
+}
+
+impl Trig {
+    fn at(phi: f64, theta: f64) -> Self {
+        let (sp, cp) = phi.sin_cos();
+        Self {
+            sp,
+            cp,
+            st: theta.sin(),
+            ct: guarded_cos(theta),
+        }
+    }
+
+    /// R(phi, theta): Euler rates = R * body rates.
+    ///
+    ///     [1  sin(phi) tan(theta)  cos(phi) tan(theta)]
+    ///     [0  cos(phi)            -sin(phi)           ]
+    ///     [0  sin(phi)/cos(theta)  cos(phi)/cos(theta)]
+    fn kinematics(&self) -> Matrix3<f64> {
+        let Trig { sp, cp, st, ct } = *self;
+        let tt = st / ct;
+        Matrix3::new(1.0, sp * tt, cp * tt, 0.0, cp, -sp, 0.0, sp / ct, cp / ct)
+    }
+
+    /// R(phi, theta)^-1: body rates = R^-1 * Euler rates.
+    ///
+    ///     [1   0         -sin(theta)        ]
+    ///     [0   cos(phi)   sin(phi) cos(theta)]
+    ///     [0  -sin(phi)   cos(phi) cos(theta)]
+    fn inverse(&self) -> Matrix3<f64> {
+        let Trig { sp, cp, st, ct } = *self;
+        Matrix3::new(1.0, 0.0, -st, 0.0, cp, sp * ct, 0.0, -sp, cp * ct)
+    }
+}
+
+/// R(phi, theta): Euler rates = R * body rates (see `Trig::kinematics`).
 pub fn euler_kinematics(phi: f64, theta: f64) -> Matrix3<f64> {
-    let (sp, cp) = phi.sin_cos();
-    let ct = guarded_cos(theta);
-    let tt = theta.sin() / ct;
-    Matrix3::new(1.0, sp * tt, cp * tt, 0.0, cp, -sp, 0.0, sp / ct, cp / ct)
+    Trig::at(phi, theta).kinematics()
 }
 
 /// R(phi, theta)^-1: body rates = R^-1 * Euler rates.
-///
-///     [1   0         -sin(theta)        ]
-///     [0   cos(phi)   sin(phi) cos(theta)]
-///     [0  -sin(phi)   cos(phi) cos(theta)]
 pub fn euler_kinematics_inverse(phi: f64, theta: f64) -> Matrix3<f64> {
-    let (sp, cp) = phi.sin_cos();
-    let st = theta.sin();
-    let ct = guarded_cos(theta);
-    Matrix3::new(1.0, 0.0, -st, 0.0, cp, sp * ct, 0.0, -sp, cp * ct)
+    Trig::at(phi, theta).inverse()
+}
+
+/// R and R^-1 at one attitude, from one evaluation of the sines and cosines.
+pub fn euler_kinematics_and_inverse(phi: f64, theta: f64) -> (Matrix3<f64>, Matrix3<f64>) {
+    let trig = Trig::at(phi, theta);
+    (trig.kinematics(), trig.inverse())
 }
 
 #[cfg(test)]

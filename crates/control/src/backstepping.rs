@@ -13,7 +13,7 @@
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
-use crate::angles::{euler_kinematics, euler_kinematics_inverse, wrap_vector};
+use crate::angles::{euler_kinematics_and_inverse, wrap_vector};
 use crate::command_filter::Differentiator;
 use crate::config::BacksteppingConfig;
 use crate::controller::{Law, saved_whole};
@@ -43,7 +43,7 @@ impl Law for BacksteppingState {
         let bw = cfg.derivative_filter_bandwidth;
         let x1 = input.attitude;
         let euler_rates = self.attitude.update(&x1, bw, dt, true);
-        let r_inv = euler_kinematics_inverse(x1[0], x1[1]);
+        let (r, r_inv) = euler_kinematics_and_inverse(x1[0], x1[1]);
         let x2 = input.gyro.unwrap_or_else(|| r_inv * euler_rates);
         let (reference, reference_rates) = self.yaw.apply(cfg.yaw_mode, input, cfg.trim_airspeed);
         let ref_rate = self.reference.rates_of(&reference, reference_rates, bw, dt);
@@ -52,9 +52,7 @@ impl Law for BacksteppingState {
         let alpha_dot = self.alpha.update(&alpha, bw, dt, false);
         let e2 = x2 - alpha;
         let g = cfg.effectiveness.matrix() * airspeed_scale(input.airspeed, cfg.trim_airspeed);
-        let v = -cfg.ke2.vector().component_mul(&e2)
-            - euler_kinematics(x1[0], x1[1]).transpose() * tracking_error
-            + alpha_dot;
+        let v = -cfg.ke2.vector().component_mul(&e2) - r.transpose() * tracking_error + alpha_dot;
         let u = g
             .try_inverse()
             .map_or(Vector3::repeat(f64::NAN), |inv| inv * v);

@@ -25,7 +25,7 @@
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
-use crate::angles::{euler_kinematics, euler_kinematics_inverse, wrap_vector};
+use crate::angles::{euler_kinematics_and_inverse, wrap_vector};
 use crate::command_filter::Differentiator;
 use crate::config::IndiConfig;
 use crate::controller::{Law, saved_whole};
@@ -86,7 +86,8 @@ impl Law for IndiState {
         let kr = cfg.rate_gain.vector();
         let hedged = wrap_vector(y - (reference - self.hedge_attitude));
         let euler_rate = ref_rate - ka.component_mul(&hedged);
-        let omega_c = euler_kinematics_inverse(y[0], y[1]) * euler_rate - self.hedge_rate;
+        let (r, r_inv) = euler_kinematics_and_inverse(y[0], y[1]);
+        let omega_c = r_inv * euler_rate - self.hedge_rate;
         let nu = kr.component_mul(&(omega_c - omega_f));
 
         let g = cfg.effectiveness.matrix() * airspeed_scale(input.airspeed, cfg.trim_airspeed);
@@ -96,7 +97,7 @@ impl Law for IndiState {
         let (command, saturated) = saturate(&cfg.surfaces, &u);
 
         let shortfall = g * (u - command);
-        let rate_kinematic = euler_kinematics(y[0], y[1]) * self.hedge_rate;
+        let rate_kinematic = r * self.hedge_rate;
         self.hedge_rate = leak(&self.hedge_rate, &shortfall, &kr, dt);
         self.hedge_attitude = leak(&self.hedge_attitude, &rate_kinematic, &ka, dt);
         self.applied = command;

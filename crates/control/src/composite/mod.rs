@@ -48,7 +48,7 @@ use self::effectiveness::Effectiveness;
 use self::fault_observer::{FaultObserver, SensorNoise};
 use self::rbf::{Adaptation, Layout, RbfNetworks, SavedWeights};
 use self::state_observer::{Clipped, ObserverDrive, StateObserver, innovation};
-use crate::angles::{euler_kinematics, euler_kinematics_inverse, wrap_angle, wrap_vector};
+use crate::angles::{euler_kinematics_and_inverse, wrap_angle, wrap_vector};
 use crate::command_filter::{Differentiator, FirstOrderFilter, OutputFilter};
 use crate::config::{CompositeConfig, KinematicsConfig, KinematicsMode};
 use crate::controller::Law;
@@ -63,10 +63,7 @@ pub(crate) use self::rbf::MAX_GRID;
 /// g1 and its inverse at the attitude estimate.
 fn kinematics(cfg: &KinematicsConfig, x1: &Vector3<f64>) -> (Matrix3<f64>, Matrix3<f64>) {
     match cfg.mode {
-        KinematicsMode::Euler => (
-            euler_kinematics(x1[0], x1[1]),
-            euler_kinematics_inverse(x1[0], x1[1]),
-        ),
+        KinematicsMode::Euler => euler_kinematics_and_inverse(x1[0], x1[1]),
         KinematicsMode::Constant => {
             let b = cfg.b1.vector();
             (
