@@ -65,8 +65,15 @@ pub fn resolve(
 /// Most entries a memo keeps (a few KB each); past it, it starts again.
 const MEMO_CAPACITY: usize = 256;
 
-/// What was made of a value, by the value's CBOR bytes (floats encoded
-/// without loss, so equal keys are equal bits), at most `MEMO_CAPACITY`.
+/// A memo's key for `value`: its CBOR bytes (floats encoded without loss,
+/// so equal keys are equal bits).
+fn key_of(value: &impl Serialize) -> Vec<u8> {
+    let mut key = Vec::new();
+    ciborium::into_writer(value, &mut key).expect("a configuration always encodes");
+    key
+}
+
+/// What was made of a value, by its key (`key_of`), at most `MEMO_CAPACITY`.
 struct Memo<V> {
     entries: Mutex<BTreeMap<Vec<u8>, V>>,
 }
@@ -76,12 +83,6 @@ impl<V> Memo<V> {
         Self {
             entries: Mutex::new(BTreeMap::new()),
         }
-    }
-
-    fn key(value: &impl Serialize) -> Vec<u8> {
-        let mut key = Vec::new();
-        ciborium::into_writer(value, &mut key).expect("a configuration always encodes");
-        key
     }
 
     fn entries(&self) -> MutexGuard<'_, BTreeMap<Vec<u8>, V>> {
@@ -108,7 +109,7 @@ fn derive_gains(
     airframe: Option<&AirframeModel>,
 ) -> Result<(), Error> {
     static DERIVED: Memo<ControllerConfig> = Memo::new();
-    let key = Memo::<ControllerConfig>::key(&(&*config, airframe));
+    let key = key_of(&(&*config, airframe));
     if let Some(derived) = DERIVED.entries().get(&key) {
         *config = derived.clone();
         return Ok(());
@@ -126,7 +127,7 @@ fn derive_gains(
 /// memory"). Called for every session made, created or restored.
 pub fn share_config(controller: &mut Controller) {
     static IN_USE: Memo<Controller> = Memo::new();
-    let key = Memo::<Controller>::key(&controller.config());
+    let key = key_of(&controller.config());
     let mut templates = IN_USE.entries();
     match templates.get(&key) {
         Some(template) => {
