@@ -390,4 +390,29 @@ mod tests {
         let config = cascade.config();
         assert!(Controller::new(&config).unwrap().share_config(&cascade));
     }
+
+    /// What a composite session's controller is made of (docs/benchmarks.md,
+    /// "Session memory" quotes what this prints): the configuration and the
+    /// RBF weights are held out of line, the weights at the configured size.
+    #[test]
+    fn a_composite_holds_its_configuration_and_weights_out_of_line() {
+        use std::mem::size_of;
+        let Controller::Composite(c) = composite("default") else {
+            panic!("a composite preset");
+        };
+        let weights = std::mem::size_of_val(c.state.networks_weights());
+        let controller = size_of::<Controller>();
+        let state = size_of::<CompositeState>();
+        let config = size_of::<CompositeConfig>();
+        println!(
+            "controller {controller} B (state {state} B), configuration {config} B shared, \
+             default weights {weights} B, last answer (StepOutput) {} B",
+            size_of::<StepOutput>()
+        );
+        assert_eq!(weights, 3 * 7 * 7 * 8, "one layer of 7 x 7 on three axes");
+        assert!(
+            controller < state + config,
+            "the configuration is not inline"
+        );
+    }
 }

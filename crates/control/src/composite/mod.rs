@@ -120,6 +120,14 @@ fn layout(cfg: &CompositeConfig) -> Layout {
     Layout::new(&cfg.rbf, [used(&cfg.observer.a1), used(&cfg.observer.a2)])
 }
 
+impl CompositeState {
+    /// The RBF weights the session stores (its memory, for tests).
+    #[cfg(test)]
+    pub(crate) fn networks_weights(&self) -> &[f64] {
+        self.networks.weights()
+    }
+}
+
 impl<N> CompositeStateOf<N> {
     /// The same state with the weights `networks`.
     fn with_networks<M>(&self, networks: M) -> CompositeStateOf<M> {

@@ -214,6 +214,11 @@ impl RbfNetworks {
         self.weights.get_mut(start..start + n)
     }
 
+    #[cfg(test)]
+    pub(crate) fn weights(&self) -> &[f64] {
+        &self.weights
+    }
+
     pub fn save(&self, saved: &mut SavedWeights) {
         saved.clear();
         // Never short: no layout holds more than the capacity (`Layout::WIDE`).
