@@ -365,6 +365,31 @@ pub(crate) mod tests {
     }
 
     #[test]
+    fn a_snapshot_whose_grid_is_out_of_range_is_refused_on_its_field() {
+        let mut original = composite();
+        original.step(1, 0, Ok(input(1))).unwrap();
+        for centres in [0, 10, 1_000_000] {
+            let mut json = serde_json::to_value(original.snapshot()).unwrap();
+            let grid = json
+                .pointer_mut("/controller/Composite/config/rbf/attitude_centres")
+                .expect("the snapshot names the grid");
+            *grid = centres.into();
+            // Read (and laid out) before the configuration is checked:
+            // no panic, then the field named.
+            let snapshot: SessionSnapshot = serde_json::from_value(json).unwrap();
+            let Err(Error::InvalidArgument(violations)) = Session::restore(snapshot) else {
+                panic!("{centres} centres restored");
+            };
+            assert!(
+                violations
+                    .iter()
+                    .any(|v| v.field == "config.rbf.attitude_centres"),
+                "{centres}: {violations:?}"
+            );
+        }
+    }
+
+    #[test]
     fn snapshot_of_another_version_is_refused() {
         let mut snapshot = composite().snapshot();
         snapshot.version = SessionSnapshot::VERSION + 1;
