@@ -33,6 +33,7 @@ mod model;
 mod presets;
 mod saturation;
 mod step;
+mod symmetric;
 mod tuning;
 mod validate;
 mod vehicle;

@@ -52,11 +52,14 @@ use serde::{Deserialize, Serialize};
 
 use crate::angles::wrap_angle;
 use crate::config::EffectivenessConfig;
+use crate::symmetric::Symmetric;
 use crate::tuning::output_filter_step;
 
 /// Regressors: command (3), rates (3), attitude (3) increments.
 const P: usize = 9;
 type Covariance = SMatrix<f64, P, P>;
+/// The covariance as a session keeps it: its upper triangle.
+type StoredCovariance = Symmetric<P, { P * (P + 1) / 2 }>;
 type Regressor = SMatrix<f64, P, 1>;
 
 /// Largest magnitude a rate coefficient (1/s) and an attitude coefficient
@@ -94,7 +97,7 @@ pub struct Effectiveness {
     /// A, K: the regression's rate and attitude coefficients.
     rates: Matrix3<f64>,
     attitude: Matrix3<f64>,
-    covariance: Covariance,
+    covariance: StoredCovariance,
     command: Filtered,
     gyro: Filtered,
     angles: Filtered,
@@ -184,7 +187,7 @@ impl Effectiveness {
             at_trim: cfg.nominal.matrix(),
             rates: Matrix3::zeros(),
             attitude: Matrix3::zeros(),
-            covariance,
+            covariance: StoredCovariance::from_matrix(&covariance),
             command: Filtered::start(&Vector3::zeros()),
             gyro: Filtered::start(&Vector3::zeros()),
             angles: Filtered::start(&Vector3::zeros()),
@@ -257,9 +260,10 @@ impl Effectiveness {
             return;
         }
         let lambda = (-dt / cfg.forgetting_time).exp();
-        let p_phi = self.covariance * phi;
+        let p = self.covariance.matrix();
+        let p_phi = p * phi;
         let gain = p_phi / (lambda + (phi.transpose() * p_phi)[0]);
-        let covariance = (self.covariance - gain * p_phi.transpose()) / lambda;
+        let covariance = (p - gain * p_phi.transpose()) / lambda;
         let mut theta = self.at_trim;
         let mut rates = self.rates;
         let mut attitude = self.attitude;
@@ -279,8 +283,9 @@ impl Effectiveness {
         self.attitude = bound(attitude, MAX_STIFFNESS);
         // Bounded covariance: forgetting stops adding information once P has
         // grown back to its prior.
-        if covariance.trace() <= Self::new(cfg, dt).covariance.trace() * 10.0 {
-            self.covariance = (covariance + covariance.transpose()) * 0.5;
+        if covariance.trace() <= Self::new(cfg, dt).covariance.matrix().trace() * 10.0 {
+            self.covariance =
+                StoredCovariance::from_matrix(&((covariance + covariance.transpose()) * 0.5));
         }
     }
 }

@@ -40,11 +40,12 @@
 //! once, in the first period, which must be healthy; later restarts only
 //! re-average the starting point.
 
-use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
+use nalgebra::{Matrix3, SVector, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::angles::{euler_kinematics, wrap_angle};
 use crate::config::FaultObserverConfig;
+use crate::symmetric::Symmetric;
 
 /// A fitted bias is used when a component exceeds this many of its
 /// standard deviations: a gyro without a bias then stays unfitted on all
@@ -89,7 +90,7 @@ pub struct FaultObserver {
     #[serde(default)]
     pub last_attitude: Vector3<f64>,
     #[serde(default)]
-    pub normal: SMatrix<f64, 6, 6>,
+    pub normal: Symmetric<6, 21>,
     #[serde(default)]
     pub moment: SVector<f64, 6>,
 }
@@ -108,7 +109,7 @@ impl Default for FaultObserver {
             fit_reference: Vector3::zeros(),
             integral: Matrix3::zeros(),
             last_attitude: Vector3::zeros(),
-            normal: SMatrix::zeros(),
+            normal: Symmetric::zeros(),
             moment: SVector::zeros(),
         }
     }
@@ -152,7 +153,7 @@ impl FaultObserver {
                 self.fit_reference = self.reference;
                 self.last_attitude = self.measured(y, in_range);
                 self.integral = Matrix3::zeros();
-                self.normal = SMatrix::zeros();
+                self.normal = Symmetric::zeros();
                 self.moment = SVector::zeros();
                 self.accumulate(y, in_range);
             }
@@ -229,6 +230,7 @@ impl FaultObserver {
 
     /// One row `r_i = c_i - Phi_i b` per in-range channel.
     fn accumulate(&mut self, y: &Vector3<f64>, in_range: &[bool; 3]) {
+        let mut normal = self.normal.matrix();
         for i in 0..3 {
             if !in_range[i] {
                 continue;
@@ -239,9 +241,10 @@ impl FaultObserver {
             for j in 0..3 {
                 h[3 + j] = -self.integral[(i, j)];
             }
-            self.normal += h * h.transpose();
+            normal += h * h.transpose();
             self.moment += h * r;
         }
+        self.normal = Symmetric::from_matrix(&normal);
     }
 
     /// Solves the fit at the end of a period of `window` s at control
@@ -253,9 +256,9 @@ impl FaultObserver {
     /// slope fitted to a random walk: `sigma_w^2 1.2 dt / window`).
     fn fit(&mut self, window: f64, noise: &SensorNoise, dt: f64) {
         self.bias_fitted = true;
-        let rows = Vector3::from_fn(|i, _| self.normal[(i, i)]);
+        let (mut normal, mut moment) = (self.normal.matrix(), self.moment);
+        let rows = Vector3::from_fn(|i, _| normal[(i, i)]);
         let fitted: [bool; 3] = std::array::from_fn(|i| rows[i] >= 0.5 * self.window_samples);
-        let (mut normal, mut moment) = (self.normal, self.moment);
         for i in (0..3).filter(|&i| !fitted[i]) {
             for k in [i, 3 + i] {
                 normal.row_mut(k).fill(0.0);
