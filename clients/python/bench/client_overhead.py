@@ -19,10 +19,10 @@ from __future__ import annotations
 import argparse
 import sys
 import timeit
-from typing import Any, Optional
+from typing import Any
 
 from skyhold import RetryPolicy
-from skyhold.client import Session
+from skyhold.client import Client, Session
 from skyhold.result import SessionInfo
 from skyhold.stream import SessionStream
 from skyhold.v1 import control_service_pb2 as pb
@@ -58,6 +58,9 @@ class _InstantCall:
         self._answer.step.sequence = self._next_request().step.sequence
         return self._answer
 
+    def initial_metadata(self) -> tuple[()]:
+        return ()
+
     def cancel(self) -> None:
         pass
 
@@ -73,22 +76,23 @@ class _Stub:
         return _InstantCall(requests, self._answer)
 
 
-class _Client:
-    """The attributes of `Client` a stream uses."""
+def _client(answer: pb.StepStreamResponse) -> Client:
+    """A real `Client` whose stub answers at once: its channel, to a port
+    nobody listens on, is never used (grpcio connects on the first call)."""
+    client = Client("127.0.0.1:9", retry=RetryPolicy())
+    client.stub = _Stub(answer)  # type: ignore[assignment]
+    return client
 
-    def __init__(self, answer: pb.StepStreamResponse) -> None:
-        self.timeout, self.metadata, self.retry = 5.0, (), RetryPolicy()
-        self.stub = _Stub(answer)
 
-
-def main(argv: Optional[list[str]] = None) -> int:
+def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--steps", type=int, default=20000, help="steps per timing")
     parser.add_argument("--repeat", type=int, default=5, help="timings; the fastest is reported")
     args = parser.parse_args(argv)
 
     answer = response()
-    session = Session(_Client(answer), SessionInfo("s", "composite", "default", {}, 0, 0, None))  # type: ignore[arg-type]
+    client = _client(answer)
+    session = Session(client, SessionInfo("s", "composite", "default", {}, 0, 0, pb.SessionInfo(session_id="s")))
     stream = SessionStream(session)
 
     def client_step() -> None:
@@ -121,6 +125,7 @@ def main(argv: Optional[list[str]] = None) -> int:
             timings[name] = min(timeit.repeat(step, number=args.steps, repeat=args.repeat)) / args.steps * 1e6
     finally:
         stream.close()
+        client.close()
     print(f"generated stub alone   {timings['stub']:6.2f} us/step")
     print(f"SessionStream.step     {timings['client']:6.2f} us/step")
     print(f"client's own share     {timings['client'] - timings['stub']:6.2f} us/step")
