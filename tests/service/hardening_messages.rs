@@ -263,3 +263,33 @@ async fn a_batch_answer_near_the_limit_keeps_every_step_and_shortens_only_errors
         );
     }
 }
+
+#[tokio::test]
+async fn a_session_id_as_long_as_a_message_is_refused_and_logged_cut() {
+    let logs = logs::capture();
+    let server = TestServer::start().await;
+    let mut client = server.client().await;
+    let id = format!("very-long-id-{}", "q".repeat(200_000));
+    let refused = client
+        .get_session(proto::GetSessionRequest {
+            session_id: id.clone(),
+        })
+        .await
+        .expect_err("not a valid id");
+    assert_eq!(refused.code(), Code::InvalidArgument, "{refused:?}");
+    let created = client
+        .create_session(proto::CreateSessionRequest {
+            session_id: id,
+            kind: ControllerKind::Cascade as i32,
+            ..Default::default()
+        })
+        .await
+        .expect_err("not a valid id");
+    assert_eq!(created.code(), Code::InvalidArgument, "{created:?}");
+    let lines = logs.lines_with(&["very-long-id-"]);
+    assert!(lines.len() >= 2, "both calls are logged: {lines:?}");
+    for line in &lines {
+        assert!(line.len() < 1000, "a log line of {} bytes", line.len());
+        assert!(line.contains("(200013 bytes)"), "{line}");
+    }
+}

@@ -27,6 +27,7 @@ use tracing::field::Empty;
 
 use super::methods::{Method, Methods};
 use crate::metrics::Metrics;
+use crate::session::MAX_ID_LEN;
 
 /// RPCs that come at the control rate or the probe rate: logged at debug.
 const QUIET: [&str; 3] = [
@@ -60,8 +61,15 @@ pub fn code_name(code: Code) -> &'static str {
 }
 
 /// Names the session of the RPC being handled (call it from a handler).
+/// The id is the client's and not yet checked: one past the longest valid
+/// id is cut (`echo`), so that no request makes a log line as long as its
+/// message.
 pub fn record_session_id(id: &str) {
-    Span::current().record("session_id", id);
+    if id.len() <= MAX_ID_LEN {
+        Span::current().record("session_id", id);
+    } else {
+        Span::current().record("session_id", skyhold_control::echo(id).as_str());
+    }
 }
 
 #[derive(Clone)]
