@@ -1,5 +1,5 @@
 # skyhold's entry points.
-#   make test    everything that needs only cargo and python3
+#   make test    everything that needs only cargo, python3 and node (npm)
 #   make ci      format, lint and contract checks, then `make test`
 #   make serve   run the server on 127.0.0.1:50051 (ARGS="--addr ..." to change)
 #   make bench   reproduce docs/benchmarks.md (JSON in target/bench/)
@@ -20,14 +20,14 @@ TOOLS := target/tools
 BUF_VERSION := 1.76.0
 BUF := $(TOOLS)/node_modules/.bin/buf
 
-.PHONY: all build test rust-test python-test test-cluster deploy-check ci fmt-check clippy python-lint check-layers check-features buf-lint buf-breaking serve bench fuzz fuzz-build fuzz-ci soak soak-ci sweep image test-container
+.PHONY: all build test rust-test python-test node-test test-cluster deploy-check ci fmt-check clippy python-lint check-layers check-features buf-lint buf-breaking serve bench fuzz fuzz-build fuzz-ci soak soak-ci sweep image test-container
 
 all: build
 
 build:
 	$(CARGO) build --release
 
-test: rust-test python-test
+test: rust-test python-test node-test
 
 rust-test:
 	$(CARGO) test --release --workspace --no-fail-fast
@@ -42,6 +42,15 @@ python-test:
 	else \
 		echo "clients/python has no Makefile: Python client tests skipped"; \
 	fi
+
+# The contract from Node.js with @grpc/grpc-js (tests/grpc-js/: its own
+# HTTP/2, keepalive and compression), on the same release binary; its
+# packages are those of its lock file, from the npm registry.
+GRPC_JS := tests/grpc-js
+node-test:
+	$(CARGO) test --release --workspace --no-run
+	npm ci --prefix $(GRPC_JS) --no-audit --no-fund --loglevel=error
+	cd $(GRPC_JS) && SKYHOLD_BIN=$(CURDIR)/target/release/skyhold node --test
 
 # The replica set behind nginx (clients/python/tests/cluster/), on the same
 # release binary as the Python tests.
@@ -59,7 +68,7 @@ deploy-check:
 # priority (scripts/ci.sh). clippy comes after the test build: it reuses
 # that build's proc macros and build-script runs (same profile), and only
 # checks the crates themselves.
-CI_STEPS := fmt-check check-layers check-features buf-lint buf-breaking python-lint deploy-check rust-test clippy python-test test-cluster test-container fuzz-ci soak-ci
+CI_STEPS := fmt-check check-layers check-features buf-lint buf-breaking python-lint deploy-check rust-test clippy python-test node-test test-cluster test-container fuzz-ci soak-ci
 ci:
 	@MAKE="$(MAKE)" scripts/ci.sh $(CI_STEPS)
 
