@@ -24,7 +24,11 @@ fn client(channel: &Channel) -> ControlServiceClient<Channel> {
         .max_encoding_message_size(MAX_MESSAGE_BYTES)
 }
 
-/// Creates a session of `kind` from `preset` for each id.
+/// Creates a session of `kind` from `preset` for each id. Each answer is
+/// checked and dropped as it comes: answers kept until the end (a
+/// `SessionInfo` with the whole configuration and its headers, some KB
+/// each) would be freed among the sessions' own allocations, and the memory
+/// bench would count the holes as the server's.
 pub async fn create(
     channel: &Channel,
     ids: &[String],
@@ -32,7 +36,7 @@ pub async fn create(
     preset: &str,
 ) -> Result<(), BenchError> {
     let kind = kind_to_proto(kind);
-    let results: Vec<_> = stream::iter(ids.iter().cloned())
+    let mut created = stream::iter(ids.iter().cloned())
         .map(|session_id| {
             let mut client = client(channel);
             let request = CreateSessionRequest {
@@ -44,10 +48,8 @@ pub async fn create(
             };
             async move { client.create_session(request).await }
         })
-        .buffer_unordered(CONCURRENCY)
-        .collect()
-        .await;
-    for result in results {
+        .buffer_unordered(CONCURRENCY);
+    while let Some(result) = created.next().await {
         result
             .map_err(|status| format!("CreateSession: {}: {}", status.code(), status.message()))?;
     }
