@@ -211,3 +211,82 @@ fn every_kind_takes_the_vehicle() {
         .unwrap_err();
     assert_eq!(fields(err), ["airframe.inertia.jx"]);
 }
+
+/// The default preset for the Aerosonde at control period `period`, with
+/// the sensor noise it is told scaled by `noise`.
+fn derived_at(period: f64, noise: f64) -> CompositeConfig {
+    let mut config = preset(ControllerKind::Composite, "default").unwrap();
+    if let ControllerConfig::Composite(c) = &mut config {
+        c.control_period = period;
+        c.bandwidths.attitude_noise *= noise;
+        c.bandwidths.gyro_noise *= noise;
+    }
+    config.for_airframe(&AirframeModel::aerosonde()).unwrap();
+    let ControllerConfig::Composite(c) = config else {
+        unreachable!()
+    };
+    c
+}
+
+#[test]
+fn where_the_period_holds_the_rate_loop_back_the_estimators_keep_their_own_per_step_limit() {
+    let ratio = |c: &CompositeConfig| c.observer.gyro_gain.roll / c.tracking.ke2.roll;
+    let preset_ratio = {
+        let b = derived_at(0.01, 1.0).bandwidths;
+        b.gyro.roll / b.rate.roll
+    };
+    // 100 Hz: the period holds nothing back, every loop at the preset's ratios.
+    assert!((ratio(&derived_at(0.01, 1.0)) - preset_ratio).abs() < 1e-12);
+    // 50 Hz with the paper's sensors: the surfaces' noise leaves no room.
+    assert!((ratio(&derived_at(0.02, 1.0)) - preset_ratio).abs() < 1e-12);
+    // 50 Hz with half the noise: the gyro injection runs at its own limit.
+    let quiet = derived_at(0.02, 0.5);
+    let e = quiet.bandwidths.model_error;
+    assert!(
+        ratio(&quiet) > 1.5 * preset_ratio,
+        "{} against {preset_ratio}",
+        ratio(&quiet)
+    );
+    for i in 0..3 {
+        let l = axis(&quiet.observer.gyro_gain, i);
+        assert!(e * l * 0.02 <= MAX_STEP_GAIN + 1e-9, "axis {i}: L = {l}");
+        assert!(e * axis(&quiet.tracking.ke2, i) * 0.02 <= MAX_STEP_GAIN + 1e-9);
+        for rho in [1.0 / e, 1.0, e] {
+            let modes = loop_of(&quiet, i, rho).modes().unwrap();
+            assert!(modes.iter().all(|&(r, _)| r < 1.0), "axis {i} rho {rho}");
+        }
+    }
+
+    // In the loop: the paper's 20 deg bank step at 50 Hz, noise, disturbances,
+    // fault and clipping off. With the estimators held to the rate loop's
+    // speed the observer's roll fell 2.43 deg behind the aircraft and the
+    // bank overshot to 24.2 deg; at their own limit 0.82 and 22.1.
+    let mut scenario = skyhold_sim::Scenario::paper();
+    scenario.control_rate_hz = 50.0;
+    scenario.noise.enabled = false;
+    scenario.gust.enabled = false;
+    scenario.harmonic.enabled = false;
+    scenario.fault.enabled = false;
+    scenario.clipping = false;
+    let plant = Airframe::aerosonde();
+    let flown =
+        skyhold_sim::run(&scenario, &ControllerConfig::Composite(quiet), &plant, 1).unwrap();
+    let deg = 180.0 / std::f64::consts::PI;
+    let behind = flown
+        .trace
+        .samples
+        .iter()
+        .map(|s| (s.attitude.x - s.output.estimates.attitude.x).abs() * deg)
+        .fold(0.0, f64::max);
+    let peak = flown
+        .trace
+        .samples
+        .iter()
+        .map(|s| s.attitude.x * deg)
+        .fold(f64::MIN, f64::max);
+    assert!(
+        behind < 1.0,
+        "the observer's roll fell {behind:.2} deg behind"
+    );
+    assert!(peak < 22.5, "the bank overshot to {peak:.2} deg");
+}

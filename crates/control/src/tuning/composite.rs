@@ -4,6 +4,7 @@
 use nalgebra::{Matrix3, Vector3};
 
 use super::axis_loop::AxisLoop;
+use super::estimators::estimator_boost;
 use super::{
     CompositeBandwidths, MAX_STEP_GAIN, MIN_DAMPING, MIN_DECAY_SHARE, NOISE_SHARE,
     RATE_OVER_ATTITUDE, REVERSAL_THRESHOLD,
@@ -200,7 +201,10 @@ fn solve(
 }
 
 /// The per-axis loop of axis `i` with gyro rates (`gyro`) or without,
-/// every bandwidth scaled by `speed`.
+/// every bandwidth scaled by `speed`, and the gyro-rate estimators (the
+/// observer's attitude and gyro injections and the disturbance observer)
+/// `boost` times more (`estimators.rs`; 1 but where the period holds the
+/// rate loop back).
 fn axis_loop(
     b: &CompositeBandwidths,
     period: f64,
@@ -208,6 +212,7 @@ fn axis_loop(
     speed: f64,
     blend: f64,
     gyro: bool,
+    boost: f64,
 ) -> AxisLoop {
     let s = speed;
     let (dob, injection, output) = blended(blend);
@@ -231,12 +236,13 @@ fn axis_loop(
     };
     match gyro {
         true => {
-            let w = s * get(&b.observer.bandwidth, i);
+            let e = s * boost;
+            let w = e * get(&b.observer.bandwidth, i);
             AxisLoop {
                 c1: 2.0 * b.observer.damping * w,
                 c2: w * w,
-                gyro_gain: injection * s * get(&b.gyro, i),
-                k2: dob * s * get(&b.disturbance, i),
+                gyro_gain: injection * e * get(&b.gyro, i),
+                k2: dob * e * get(&b.disturbance, i),
                 output_bandwidth: output * s * get(&b.output, i),
                 ..common
             }
@@ -387,12 +393,14 @@ pub fn derive_composite(
         [1.0; 3],
         &g_inv,
         &budget,
-        |i, s, l| axis_loop(&b, t, i, s, l, true).increment_noise(b.attitude_noise, b.gyro_noise),
+        |i, s, l| {
+            axis_loop(&b, t, i, s, l, true, 1.0).increment_noise(b.attitude_noise, b.gyro_noise)
+        },
         |i, l| {
             let fastest = get(&b.rate, i).max(blended(l).1 * get(&b.gyro, i));
             MAX_STEP_GAIN / (e * fastest * t)
         },
-        |i, s, l| robust(&axis_loop(&b, t, i, s, l, true), e, &variants(i)),
+        |i, s, l| robust(&axis_loop(&b, t, i, s, l, true, 1.0), e, &variants(i)),
     );
     let mut violations = Vec::new();
     let with: [(f64, f64); 3] = std::array::from_fn(|i| {
@@ -413,7 +421,7 @@ pub fn derive_composite(
         &Vector3::repeat(f64::INFINITY),
         |_, _, _| 0.0,
         |_, _| f64::INFINITY,
-        |i, s, l| robust(&axis_loop(&b, t, i, s, l, false), e, &[(0.0, 0.0)]),
+        |i, s, l| robust(&axis_loop(&b, t, i, s, l, false, 1.0), e, &[(0.0, 0.0)]),
     );
     let without: [(f64, f64); 3] = std::array::from_fn(|i| {
         without[i].unwrap_or_else(|| {
@@ -425,11 +433,25 @@ pub fn derive_composite(
         return Err(Error::InvalidArgument(violations));
     }
     let speed: [f64; 3] = std::array::from_fn(|i| with[i].0);
+    let boost = estimator_boost(
+        &with,
+        &g_inv,
+        &budget,
+        |i, l| {
+            let control = MAX_STEP_GAIN / (e * get(&b.rate, i) * t);
+            let injection = MAX_STEP_GAIN / (e * blended(l).1 * get(&b.gyro, i) * t);
+            (control, injection)
+        },
+        |i, s, l, k| {
+            let a = axis_loop(&b, t, i, s, l, true, k);
+            robust(&a, e, &variants(i)).then(|| a.increment_noise(b.attitude_noise, b.gyro_noise))
+        },
+    );
 
     for i in 0..3 {
         let ((s, l), (g, m)) = (with[i], without[i]);
-        let with = axis_loop(&b, t, i, s, l, true);
-        let without = axis_loop(&b, t, i, g, m, false);
+        let with = axis_loop(&b, t, i, s, l, true, boost[i]);
+        let without = axis_loop(&b, t, i, g, m, false, 1.0);
         set(&mut cfg.tracking.ke1, i, with.ke1);
         set(&mut cfg.tracking.ke2, i, with.ke2);
         set(&mut cfg.tracking.cross_coupling, i, with.cross);

@@ -33,6 +33,7 @@
 mod axis_loop;
 mod bandwidths;
 mod composite;
+mod estimators;
 mod indi;
 
 pub use axis_loop::AxisLoop;
