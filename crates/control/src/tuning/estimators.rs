@@ -35,35 +35,39 @@ pub(super) fn estimator_boost(
     if top == [1.0; 3] {
         return top;
     }
-    // Each axis's robust boosts, fastest first, down to none, in
-    // `BOOST_RUNGS` steps of equal ratio.
-    let ladders: [Vec<f64>; 3] = std::array::from_fn(|i| {
+    // Each axis's robust boosts with their noise spread, fastest first, down
+    // to none, in `BOOST_RUNGS` steps of equal ratio.
+    let ladders: [Vec<(f64, f64)>; 3] = std::array::from_fn(|i| {
         let (speed, blend) = with[i];
-        (0..=BOOST_RUNGS)
+        let rungs = if top[i] > 1.0 { BOOST_RUNGS } else { 0 };
+        (0..=rungs)
             .map(|n| top[i].powf(1.0 - n as f64 / BOOST_RUNGS as f64))
-            .filter(|&k| k == 1.0 || check(i, speed, blend, k).is_some())
+            .filter_map(|k| {
+                let sigma = check(i, speed, blend, k);
+                // Unboosted, the axis is as the derivation found it.
+                if k == 1.0 {
+                    Some((k, sigma.unwrap_or(f64::INFINITY)))
+                } else {
+                    sigma.map(|s| (k, s))
+                }
+            })
             .collect()
     });
     let mut rung = [0usize; 3];
     // The surfaces' noise with every boost; the largest boosted share of a
     // surface over its budget steps down a rung until every one fits.
     loop {
-        let boost: [f64; 3] = std::array::from_fn(|i| ladders[i][rung[i]]);
-        let sigma = Vector3::from_fn(|i, _| {
-            check(i, with[i].0, with[i].1, boost[i]).unwrap_or(f64::INFINITY)
-        });
+        let sigma = Vector3::from_fn(|i, _| ladders[i][rung[i]].1);
         let contribution = Matrix3::from_fn(|j, i| (g_inv[(j, i)] * sigma[i]).powi(2));
         let over = (0..3).find(|&j| contribution.row(j).sum().sqrt() > budget[j]);
-        let Some(j) = over else {
-            return boost;
-        };
         let lowerable = (0..3).filter(|&i| rung[i] + 1 < ladders[i].len());
-        let Some(i) =
+        let lower = over.and_then(|j| {
             lowerable.max_by(|&a, &b| contribution[(j, a)].total_cmp(&contribution[(j, b)]))
-        else {
-            return boost;
-        };
-        rung[i] += 1;
+        });
+        match lower {
+            Some(i) => rung[i] += 1,
+            None => return std::array::from_fn(|i| ladders[i][rung[i]].0),
+        }
     }
 }
 
