@@ -208,7 +208,7 @@ test("a stream cancelled mid-way leaves its session and the server serving", asy
   assert.equal(next.step_index, "2");
 });
 
-test("a session id of another kind of text is refused on its field, not garbled", async () => {
+test("malformed session ids are refused on their field", async () => {
   for (const id of ["a b", "ü".repeat(4), "x".repeat(300)]) {
     await assert.rejects(call(client, "CreateSession", { session_id: id, kind: "CONTROLLER_KIND_CASCADE" }), (error) => {
       assert.equal(error.code, grpc.status.INVALID_ARGUMENT, id);
