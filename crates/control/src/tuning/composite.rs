@@ -317,6 +317,12 @@ fn thresholds(cfg: &CompositeConfig) -> Vector3<f64> {
     ) * REVERSAL_THRESHOLD
 }
 
+/// Each axis's share of each surface's noise variance: row j the surface,
+/// column i axis i's increment spread `sigma[i]` through `G^-1`.
+pub(super) fn surface_noise(g_inv: &Matrix3<f64>, sigma: &Vector3<f64>) -> Matrix3<f64> {
+    Matrix3::from_fn(|j, i| (g_inv[(j, i)] * sigma[i]).powi(2))
+}
+
 /// The largest speeds (each <= its start) at which the noise-driven
 /// increments of every surface command stay within the budget; `noise(i,
 /// speed)` is axis i's increment spread in rad/s^2.
@@ -329,7 +335,7 @@ fn noise_limited(
     let mut speed = start;
     for _ in 0..40 {
         let sigma = Vector3::from_fn(|i, _| noise(i, speed[i]));
-        let contribution = Matrix3::from_fn(|j, i| (g_inv[(j, i)] * sigma[i]).powi(2));
+        let contribution = surface_noise(g_inv, &sigma);
         let per_surface = Vector3::from_fn(|j, _| contribution.row(j).sum().sqrt());
         let ratios = per_surface.component_div(budget);
         let (j, worst) = ratios.argmax();
@@ -388,18 +394,16 @@ pub fn derive_composite(
         v
     };
 
+    // The speed rule 1 allows a loop of bandwidth `k` (rad/s at speed 1).
+    let per_step = |k: f64| MAX_STEP_GAIN / (e * k * t);
+    let noise_of = |a: &AxisLoop| a.increment_noise(b.attitude_noise, b.gyro_noise);
     // With a gyro: per-step limit, then noise, then robustness.
     let with = solve(
         [1.0; 3],
         &g_inv,
         &budget,
-        |i, s, l| {
-            axis_loop(&b, t, i, s, l, true, 1.0).increment_noise(b.attitude_noise, b.gyro_noise)
-        },
-        |i, l| {
-            let fastest = get(&b.rate, i).max(blended(l).1 * get(&b.gyro, i));
-            MAX_STEP_GAIN / (e * fastest * t)
-        },
+        |i, s, l| noise_of(&axis_loop(&b, t, i, s, l, true, 1.0)),
+        |i, l| per_step(get(&b.rate, i).max(blended(l).1 * get(&b.gyro, i))),
         |i, s, l| robust(&axis_loop(&b, t, i, s, l, true, 1.0), e, &variants(i)),
     );
     let mut violations = Vec::new();
@@ -438,13 +442,13 @@ pub fn derive_composite(
         &g_inv,
         &budget,
         |i, l| {
-            let control = MAX_STEP_GAIN / (e * get(&b.rate, i) * t);
-            let injection = MAX_STEP_GAIN / (e * blended(l).1 * get(&b.gyro, i) * t);
+            let control = per_step(get(&b.rate, i));
+            let injection = per_step(blended(l).1 * get(&b.gyro, i));
             (control, injection)
         },
         |i, s, l, k| {
             let a = axis_loop(&b, t, i, s, l, true, k);
-            robust(&a, e, &variants(i)).then(|| a.increment_noise(b.attitude_noise, b.gyro_noise))
+            robust(&a, e, &variants(i)).then(|| noise_of(&a))
         },
     );
 

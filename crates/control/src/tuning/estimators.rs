@@ -3,6 +3,8 @@
 
 use nalgebra::{Matrix3, Vector3};
 
+use super::composite::surface_noise;
+
 /// How much faster than the rest of its axis each axis's gyro-rate
 /// estimators may run. When the control period, not the noise, holds the
 /// rate loop back (rule 1 on `Ke2`), slowing the estimators with it lets
@@ -58,7 +60,7 @@ pub(super) fn estimator_boost(
     // surface over its budget steps down a rung until every one fits.
     loop {
         let sigma = Vector3::from_fn(|i, _| ladders[i][rung[i]].1);
-        let contribution = Matrix3::from_fn(|j, i| (g_inv[(j, i)] * sigma[i]).powi(2));
+        let contribution = surface_noise(g_inv, &sigma);
         let over = (0..3).find(|&j| contribution.row(j).sum().sqrt() > budget[j]);
         let lowerable = (0..3).filter(|&i| rung[i] + 1 < ladders[i].len());
         let lower = over.and_then(|j| {
