@@ -112,6 +112,10 @@ impl<L: Law> Instance<L> {
         same
     }
 
+    fn shares_config_with(&self, other: &Self) -> bool {
+        Arc::ptr_eq(&self.config, &other.config)
+    }
+
     fn reset(&mut self) {
         self.state = L::initial(&self.config);
     }
@@ -220,14 +224,10 @@ impl Controller {
     /// Whether the two hold one copy of their configuration.
     pub fn shares_config_with(&self, other: &Controller) -> bool {
         match (self, other) {
-            (Controller::Composite(c), Controller::Composite(o)) => {
-                Arc::ptr_eq(&c.config, &o.config)
-            }
-            (Controller::Backstepping(c), Controller::Backstepping(o)) => {
-                Arc::ptr_eq(&c.config, &o.config)
-            }
-            (Controller::Cascade(c), Controller::Cascade(o)) => Arc::ptr_eq(&c.config, &o.config),
-            (Controller::Indi(c), Controller::Indi(o)) => Arc::ptr_eq(&c.config, &o.config),
+            (Controller::Composite(c), Controller::Composite(o)) => c.shares_config_with(o),
+            (Controller::Backstepping(c), Controller::Backstepping(o)) => c.shares_config_with(o),
+            (Controller::Cascade(c), Controller::Cascade(o)) => c.shares_config_with(o),
+            (Controller::Indi(c), Controller::Indi(o)) => c.shares_config_with(o),
             _ => false,
         }
     }
