@@ -262,6 +262,56 @@ fn a_bad_airframe_file_names_the_field() {
 }
 
 #[test]
+fn a_scenario_file_flies_what_it_changes_and_the_flags_still_apply() {
+    let dir = scratch("scenario-file");
+    let path = dir.join("roll_step.toml");
+    std::fs::write(
+        &path,
+        "[fault]\namplitude = [0.0873, 0.0, 0.0]\nstart = 1.5\nwidth = 0.02\n[gust]\nenabled = false\n",
+    )
+    .unwrap();
+    let out = dir.join("out");
+    let o = simulate(&[
+        "--scenario",
+        path.to_str().unwrap(),
+        "--controller",
+        "composite",
+        "--duration",
+        "3",
+        "--no-harmonic",
+        "--no-plots",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let summary = summary_of(&o, &out);
+    let s = &summary["scenario"];
+    assert_eq!(s["name"], "roll_step", "named for the file");
+    assert_eq!(s["fault"]["start"], 1.5);
+    assert_eq!(s["fault"]["amplitude"][0], 0.0873);
+    assert_eq!(s["gust"]["enabled"], false);
+    assert_eq!(
+        s["harmonic"]["enabled"], false,
+        "the flags apply over the file"
+    );
+    assert_eq!(s["duration"], 3.0);
+    assert_eq!(s["noise"]["gyro"], 0.002, "the rest is the paper's");
+
+    std::fs::write(&path, "[fault]\nstrat = 1.5\n").unwrap();
+    let o = simulate(&[
+        "--scenario",
+        path.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(!o.status.success());
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        stderr.contains("fault.strat") && stderr.contains("roll_step.toml"),
+        "{stderr}"
+    );
+}
+
+#[test]
 fn the_auxiliary_figure_shows_only_the_states_that_moved() {
     // The paper preset saturates the elevator briefly after 10 s.
     let out = scratch("simulate-paper-aux");

@@ -48,6 +48,7 @@ impl From<[f64; 3]> for Axes {
 
 /// A closed interval `[min, max]`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Range {
     pub min: f64,
     pub max: f64,
@@ -55,6 +56,7 @@ pub struct Range {
 
 /// Deflection limits of the three surfaces, in rad.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct SurfaceLimits {
     pub aileron: Range,
     pub elevator: Range,
@@ -64,6 +66,7 @@ pub struct SurfaceLimits {
 /// Range of the attitude sensor per channel, in rad; `None` means the channel
 /// never clips (a heading source usually wraps instead of clipping).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct SensorRange {
     pub roll: Option<Range>,
     pub pitch: Option<Range>,

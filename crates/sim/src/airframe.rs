@@ -10,7 +10,9 @@
 
 use std::path::Path;
 
-use skyhold_control::{Error, FieldViolation, Result};
+use skyhold_control::{Error, Result};
+
+use crate::toml_file;
 
 /// The vehicle: the controllers' `AirframeModel`, which the plant flies.
 pub use skyhold_control::AirframeModel as Airframe;
@@ -29,12 +31,8 @@ pub trait AirframeFile: Sized {
 
 impl AirframeFile for Airframe {
     fn from_toml_str(text: &str) -> Result<Self> {
-        let airframe: Airframe = toml::from_str(text).map_err(|e| {
-            let field = e
-                .span()
-                .map_or_else(|| "airframe".to_string(), |span| key_at(text, span));
-            Error::invalid(field, e.message().to_string())
-        })?;
+        let airframe: Airframe =
+            toml::from_str(text).map_err(|e| toml_file::parse_error(text, &e, "airframe"))?;
         let violations = airframe.validate();
         if violations.is_empty() {
             Ok(airframe)
@@ -44,54 +42,7 @@ impl AirframeFile for Airframe {
     }
 
     fn from_file(path: impl AsRef<Path>) -> Result<Self> {
-        let path = path.as_ref();
-        let text = std::fs::read_to_string(path).map_err(|e| {
-            Error::invalid("airframe", format!("cannot read {}: {e}", path.display()))
-        })?;
-        Self::from_toml_str(&text).map_err(|err| match err {
-            Error::InvalidArgument(v) => Error::InvalidArgument(
-                v.into_iter()
-                    .map(|f| {
-                        FieldViolation::new(
-                            f.field,
-                            format!("{} (in {})", f.description, path.display()),
-                        )
-                    })
-                    .collect(),
-            ),
-            other => other,
-        })
-    }
-}
-
-/// The dotted key path of the TOML line a parse error points at
-/// (`[inertia]` then `jx = "x"` gives `inertia.jx`), so a bad value is
-/// reported with its field like every other violation.
-fn key_at(text: &str, span: std::ops::Range<usize>) -> String {
-    let mut table = String::new();
-    let mut key = String::new();
-    let mut offset = 0;
-    for line in text.split_inclusive('\n') {
-        let trimmed = line.trim();
-        if trimmed.starts_with('[') {
-            table = trimmed
-                .trim_matches(|c| c == '[' || c == ']')
-                .trim()
-                .to_string();
-            key.clear();
-        } else if let Some((k, _)) = trimmed.split_once('=') {
-            key = k.trim().to_string();
-        }
-        offset += line.len();
-        if offset > span.start {
-            break;
-        }
-    }
-    match (table.is_empty(), key.is_empty()) {
-        (_, true) if table.is_empty() => "airframe".to_string(),
-        (_, true) => table,
-        (true, false) => key,
-        (false, false) => format!("{table}.{key}"),
+        toml_file::read(path.as_ref(), "airframe", Self::from_toml_str)
     }
 }
 

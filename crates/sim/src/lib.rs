@@ -27,7 +27,9 @@
 //! - `plant`: rigid-body rotational dynamics with Jxz, Euler kinematics, RK4,
 //!   disturbance on the angular accelerations, surfaces saturated by the plant.
 //! - `sensors`: attitude noise, drift fault, range clipping, optional rate gyro.
-//! - `scenario`: the `paper` scenario, every part switchable.
+//! - `scenario`: the `paper` scenario, every part switchable;
+//!   `scenario_file`: a TOML file of what differs from it (`--scenario FILE`).
+//! - `toml_file`: what the airframe and scenario files share (errors by key).
 //! - `runner`: the closed loop (controller at 100 Hz with zero-order hold,
 //!   plant at 1 kHz); `run` with a `ControllerConfig`, `run_with` with any
 //!   `AttitudeController`.
@@ -53,8 +55,10 @@ mod metrics;
 mod plant;
 mod runner;
 pub mod scenario;
+mod scenario_file;
 mod sensors;
 mod stop;
+mod toml_file;
 mod trace;
 
 pub use airframe::{AEROSONDE_TOML, Airframe, AirframeFile};

@@ -28,6 +28,7 @@ use skyhold_control::{Error, FieldViolation, Result, Violations};
 use skyhold_control::{Range, SensorRange, YawMode};
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct Scenario {
     pub name: String,
     /// s.
@@ -54,7 +55,6 @@ pub struct Scenario {
     pub gyro: bool,
     /// Constant bias of the rate gyro, rad/s (body p, q, r): what an
     /// uncalibrated MEMS gyro adds to every sample. Zero in `paper`.
-    #[serde(default)]
     pub gyro_bias: Vector3<f64>,
     pub fault: Fault,
     /// Range of the attitude sensor; applied only when `clipping` is on.
@@ -63,7 +63,6 @@ pub struct Scenario {
     /// `track`: the path is held and the yaw reference steps; `coordinated`:
     /// the path turns with the bank and the yaw reference follows the turn
     /// of the commanded bank (the controllers fly the same mode).
-    #[serde(default)]
     pub yaw_mode: YawMode,
     pub envelope: Envelope,
 }
@@ -71,6 +70,7 @@ pub struct Scenario {
 /// Smooth steps to a target attitude: `x1_d = target * step(t)` with pitch
 /// measured from the trim pitch.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct Reference {
     /// (roll, pitch above trim, yaw relative to the course), rad.
     pub target: Vector3<f64>,
@@ -81,6 +81,7 @@ pub struct Reference {
 
 /// A 1-cos gust on the angular accelerations.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct Gust {
     pub enabled: bool,
     /// rad/s^2 on (p', q', r').
@@ -93,6 +94,7 @@ pub struct Gust {
 
 /// `amplitude_i sin(frequency_i t + phase_i)` on the angular accelerations.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct Harmonic {
     pub enabled: bool,
     pub amplitude: Vector3<f64>,
@@ -102,6 +104,7 @@ pub struct Harmonic {
 
 /// Gaussian measurement noise, standard deviations.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct Noise {
     pub enabled: bool,
     /// rad.
@@ -112,6 +115,7 @@ pub struct Noise {
 
 /// Attitude-sensor drift `amplitude * (1 + erf((t - start) / width)) / 2`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct Fault {
     pub enabled: bool,
     pub amplitude: Vector3<f64>,
@@ -121,6 +125,7 @@ pub struct Fault {
 
 /// The run stops with `lost_control` when the aircraft leaves this envelope.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct Envelope {
     /// |roll|, rad.
     pub max_roll: f64,
@@ -131,6 +136,32 @@ pub struct Envelope {
     /// Every |body rate|, rad/s.
     pub max_rate: f64,
 }
+
+// A scenario file gives only what differs from the paper's scenario: every
+// part it leaves out, and every field of a part, is the paper's.
+macro_rules! paper_default {
+    ($($part:ident => $field:ident),* $(,)?) => {
+        impl Default for Scenario {
+            fn default() -> Self {
+                Self::paper()
+            }
+        }
+        $(impl Default for $part {
+            fn default() -> Self {
+                Scenario::paper().$field
+            }
+        })*
+    };
+}
+
+paper_default!(
+    Reference => reference,
+    Gust => gust,
+    Harmonic => harmonic,
+    Noise => noise,
+    Fault => fault,
+    Envelope => envelope,
+);
 
 /// `(1 + erf((t - start) / width)) / 2` and its time derivative.
 pub fn smooth_step(t: f64, start: f64, width: f64) -> (f64, f64) {
@@ -297,6 +328,15 @@ impl Scenario {
     pub fn validate(&self) -> Vec<FieldViolation> {
         let mut v = Violations::new();
         v.positive("duration", self.duration);
+        for (field, t) in [
+            ("course", self.course),
+            ("reference.start", self.reference.start),
+            ("gust.start", self.gust.start),
+            ("gust.end", self.gust.end),
+            ("fault.start", self.fault.start),
+        ] {
+            v.finite(field, t);
+        }
         v.positive("plant_rate_hz", self.plant_rate_hz);
         v.positive("control_rate_hz", self.control_rate_hz);
         v.positive("reference.width", self.reference.width);

@@ -41,7 +41,8 @@ fn controller_choice(text: &str) -> Result<Kinds, String> {
 
 #[derive(clap::Args, Debug)]
 pub struct SimulateArgs {
-    /// Scenario to fly (`paper`: Section 6 of the paper, see docs/scenario.md).
+    /// Scenario to fly: `paper` (Section 6 of the paper), or a scenario TOML
+    /// file of what differs from it (docs/scenario.md, "Scenario files").
     #[arg(long, default_value = "paper")]
     pub scenario: String,
     /// Controller to fly (composite, backstepping, cascade, indi), or all of them
@@ -134,7 +135,7 @@ fn yaw_mode(text: &str) -> Result<YawMode, String> {
 
 /// The scenario the flags describe.
 pub fn scenario_from(args: &SimulateArgs) -> skyhold_control::Result<Scenario> {
-    let mut s = Scenario::by_name(&args.scenario)?;
+    let mut s = Scenario::named_or_file(&args.scenario)?;
     s.gyro &= !args.no_gyro;
     if let Some(b) = args.gyro_bias {
         s.gyro_bias = b.into();
