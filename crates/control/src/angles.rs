@@ -3,7 +3,7 @@
 //! `x1' = R(phi, theta) x2` maps body rates (p, q, r) to Euler-angle rates
 //! (phi', theta', psi'); it is pure geometry and known exactly.
 
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::{Matrix3, Matrix3x2, Vector3};
 use std::f64::consts::PI;
 
 /// Largest |cos(theta)| floor used by `R` and `R^-1`: keeps both finite at the
@@ -79,6 +79,24 @@ impl Trig {
 /// R(phi, theta): Euler rates = R * body rates (see `Trig::kinematics`).
 pub fn euler_kinematics(phi: f64, theta: f64) -> Matrix3<f64> {
     Trig::at(phi, theta).kinematics()
+}
+
+/// `d(R(phi, theta) w)/d(phi, theta)`: how the Euler rates of body rates
+/// `w` move with the attitude they are taken at (R does not depend on yaw),
+/// with the same guard on cos(theta) as R.
+pub fn kinematics_slope(phi: f64, theta: f64, w: &Vector3<f64>) -> Matrix3x2<f64> {
+    let Trig { sp, cp, st, ct } = Trig::at(phi, theta);
+    let (q, r) = (w[1], w[2]);
+    let turn = q * cp - r * sp;
+    let lift = q * sp + r * cp;
+    Matrix3x2::new(
+        turn * st / ct,
+        lift / (ct * ct),
+        -lift,
+        0.0,
+        turn / ct,
+        lift * st / (ct * ct),
+    )
 }
 
 /// R(phi, theta)^-1: body rates = R^-1 * Euler rates.

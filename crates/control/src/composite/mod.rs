@@ -28,6 +28,7 @@
 //!
 //! The parts, one per file: `state_observer` (x1_hat, x2_hat and the gated
 //! injection error ytil), `rbf` (W1, W2), `fault_observer` (s_hat),
+//! `gyro_bias_fit` (the gyro's bias, fitted over the first healthy period),
 //! `disturbance_observer` (d1_hat, d2_hat), `auxiliary` (zeta1, zeta2),
 //! `effectiveness` (G_hat, adapted by recursive least squares inside a set
 //! that keeps it invertible).
@@ -36,6 +37,7 @@ mod auxiliary;
 mod disturbance_observer;
 mod effectiveness;
 mod fault_observer;
+mod gyro_bias_fit;
 mod rbf;
 mod state_observer;
 
