@@ -129,6 +129,33 @@ mod tests {
     }
 
     #[test]
+    fn the_documented_fields_are_the_scenarios() {
+        let doc = include_str!("../../../docs/scenario.md");
+        let section = &doc[doc.find("### Scenario files").unwrap()..];
+        let section = &section[..section.find("```toml").unwrap()];
+        let mut paper = Scenario::paper();
+        paper.airspeed = Some(25.0);
+        paper.sensor_range.yaw = paper.sensor_range.roll;
+        let table = toml::Table::try_from(&paper).unwrap();
+        for (key, value) in &table {
+            let toml::Value::Table(fields) = value else {
+                assert!(
+                    section.contains(&format!("`{key}`")),
+                    "{key} is not documented"
+                );
+                continue;
+            };
+            assert!(
+                section.contains(&format!("`[{key}]`")),
+                "[{key}] is not documented"
+            );
+            for field in fields.keys() {
+                assert!(section.contains(&format!("`{field}`")), "{key}.{field}");
+            }
+        }
+    }
+
+    #[test]
     fn names_and_files_are_told_apart() {
         assert_eq!(Scenario::named_or_file("paper").unwrap(), Scenario::paper());
         let err = Scenario::named_or_file("no/such/file.toml").unwrap_err();
