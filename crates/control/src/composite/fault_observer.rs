@@ -228,14 +228,15 @@ impl FaultObserver {
             } else {
                 Some(self.mean_outliers(y, &propagated, in_range, noise, walk))
             };
-            for i in (0..3).filter(|_| outliers.is_some()) {
-                let outliers = outliers.unwrap_or_default();
-                if outliers[i] {
-                    usable[i] = false;
-                    self.held[i] = self.held[i].saturating_add(1);
-                    changed |= self.held[i] >= HOLD_SAMPLES;
-                } else {
-                    self.held[i] = 0;
+            if let Some(outliers) = outliers {
+                for i in 0..3 {
+                    if outliers[i] {
+                        usable[i] = false;
+                        self.held[i] = self.held[i].saturating_add(1);
+                        changed |= self.held[i] >= HOLD_SAMPLES;
+                    } else {
+                        self.held[i] = 0;
+                    }
                 }
             }
         }

@@ -208,10 +208,8 @@ impl FaultObserver {
         let mut bias_with_offset = [true; 3];
         if let Some((x, inverse, resolved)) = self.offset_fit(n, m, &fitted, noise) {
             let var_y = self.judged_noise(noise.attitude, &x, &m).powi(2);
-            // The gyro's random walk is a slope's error, not an offset's.
-            let sigma =
-                |k: usize| (var_y * inverse[(k, k)] + if k < 6 { walk } else { 0.0 }).sqrt();
-            let past = |k: usize, sigmas: f64| x[k].abs() > sigmas * sigma(k);
+            let past =
+                |k: usize, sigmas: f64| x[k].abs() > sigmas * deviation(&inverse, var_y, walk, k);
             let with_offset: [bool; 3] =
                 std::array::from_fn(|i| fitted[i] && past(3 + i, FIT_SIGMAS));
             let offsets = (0..2).filter(|&j| resolved[j]).map(|j| 6 + j);
@@ -236,7 +234,7 @@ impl FaultObserver {
         let var_y = self.judged_noise(noise.attitude, &x, &m).powi(2);
         let inverse = cholesky.inverse();
         let stands_out = (0..3).any(|i| {
-            let sigma = (var_y * inverse[(3 + i, 3 + i)] + walk).sqrt();
+            let sigma = deviation(&inverse, var_y, walk, 3 + i);
             fitted[i] && bias_with_offset[i] && x[3 + i].abs() > FIT_SIGMAS * sigma
         });
         if !stands_out || !x.iter().all(|v| v.is_finite()) {
@@ -298,6 +296,14 @@ impl FaultObserver {
             self.gyro_bias = bias;
         }
     }
+}
+
+/// The standard deviation of unknown `k` of a fit with inverse normal
+/// matrix `inverse` at attitude noise variance `var_y`; the gyro's random
+/// walk, `walk`, is a slope's error, so only the bias's (k in 3..6) carry it.
+fn deviation<const P: usize>(inverse: &SMatrix<f64, P, P>, var_y: f64, walk: f64, k: usize) -> f64 {
+    let slope = if (3..6).contains(&k) { walk } else { 0.0 };
+    (var_y * inverse[(k, k)] + slope).sqrt()
 }
 
 /// Solves normal equations `n x = m` in `P` unknowns (c, b and perhaps
