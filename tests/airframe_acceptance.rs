@@ -11,7 +11,10 @@
 //!   coupling), with a gyro: never lost, max error after 10 s <= 1.0 deg, no
 //!   chattering, G_hat closer to the truth at the end than at the start;
 //! - no gyro, model = plant: never lost where both baselines fly, error minus
-//!   drift after 5 s <= 0.6 deg.
+//!   drift after 5 s <= 0.6 deg;
+//! - model = plant, with a gyro, flown at 0.6 and 0.8 of the trim airspeed
+//!   (a third and two thirds less authority): never lost, no chattering,
+//!   saturated <= 5% of steps, max error after 5 s <= 1.0 deg.
 //!
 //! Every case is printed with its numbers. The cases that do not meet a line
 //! are listed in `KNOWN` with the reason (docs/scenario.md, "Any airframe"):
@@ -39,6 +42,12 @@ const MISMATCHES: [(&str, &str); 3] = [
     ("aerosonde_first_edition", "aerosonde"),
 ];
 
+/// The shares of the trim airspeed the slow-flight cases fly at.
+const SLOW: [f64; 2] = [0.6, 0.8];
+/// The slow-flight cases' error line, deg: the loops slow with the authority
+/// (docs/controller.md, "Below the trim airspeed").
+const SLOW_ERROR_DEG: f64 = 1.0;
+
 /// The cases that miss a line, with why (see the module docs).
 const KNOWN: &[(&str, &str)] = &[
     (
@@ -46,6 +55,14 @@ const KNOWN: &[(&str, &str)] = &[
         "a third of the authority: the 1 rad/s^2 yaw gust with the paper's sensor noise needs a faster yaw loop than the rudder (8.3 rad/s^2 per rad) can carry without chattering",
     ),
     ("model = plant aerosonde_heavy coordinated", "as in track"),
+    (
+        "at 0.6 of trim airspeed aerosonde_heavy coordinated",
+        "as at trim, with a third less authority again: 1.6 deg",
+    ),
+    (
+        "at 0.8 of trim airspeed aerosonde_heavy coordinated",
+        "as at trim: 1.1 deg",
+    ),
     (
         "model = plant zagi_winglets coordinated",
         "the small rudder (10.5 rad/s^2 per rad): the yaw loop is slowed by the noise budget",
@@ -142,6 +159,30 @@ fn line(s: &Summary) -> String {
     )
 }
 
+/// The lines of a case flown told itself with a gyro that `c` misses: never
+/// lost, max error after 5 s <= `max_error_deg`, saturated <= 5% of steps,
+/// no chattering.
+fn told_itself_misses(c: &Summary, max_error_deg: f64) -> Vec<String> {
+    let mut misses = Vec::new();
+    if c.lost_control {
+        misses.push(format!("lost: {:?}", c.lost_control_reason));
+    }
+    let e = worst(&c.max_abs_tracking_error_deg_after_5s);
+    if !within(e, max_error_deg) {
+        misses.push(format!("max error after 5 s {e:.2} deg > {max_error_deg}"));
+    }
+    if !within(c.saturated_fraction, 0.05) {
+        misses.push(format!(
+            "saturated {:.1}% > 5%",
+            100.0 * c.saturated_fraction
+        ));
+    }
+    if c.chattering {
+        misses.push("chatters".into());
+    }
+    misses
+}
+
 /// Every case's verdict: `Ok` or the lines it misses.
 type Verdicts = BTreeMap<String, Result<(), String>>;
 
@@ -177,10 +218,15 @@ fn compare_with_known(verdicts: &Verdicts) {
 
 /// The yaw modes in which `model`'s surfaces can hold the scenario's reference.
 fn feasible_modes(airframe: &Airframe, gyro: bool) -> Vec<YawMode> {
+    feasible(airframe, |m| scenario(m, gyro))
+}
+
+/// The scenarios of `scenario(mode)` whose reference `airframe`'s surfaces can hold.
+fn feasible(airframe: &Airframe, scenario: impl Fn(YawMode) -> Scenario) -> Vec<YawMode> {
     [YawMode::Track, YawMode::Coordinated]
         .into_iter()
         .filter(|&m| {
-            let share = sim::feasibility::required_surface_share(&scenario(m, gyro), airframe);
+            let share = sim::feasibility::required_surface_share(&scenario(m), airframe);
             share.aileron <= 1.0 && share.elevator <= 1.0 && share.rudder <= 1.0
         })
         .collect()
@@ -195,23 +241,7 @@ fn model_equals_plant_with_a_gyro() {
         assert!(!modes.is_empty(), "{name}: no yaw mode is feasible");
         for mode in modes {
             let c = fly(ControllerKind::Composite, &scenario(mode, true), &a, &a);
-            let mut misses = Vec::new();
-            if c.lost_control {
-                misses.push(format!("lost: {:?}", c.lost_control_reason));
-            }
-            let e = worst(&c.max_abs_tracking_error_deg_after_5s);
-            if !within(e, 0.5) {
-                misses.push(format!("max error after 5 s {e:.2} deg > 0.5"));
-            }
-            if !within(c.saturated_fraction, 0.05) {
-                misses.push(format!(
-                    "saturated {:.1}% > 5%",
-                    100.0 * c.saturated_fraction
-                ));
-            }
-            if c.chattering {
-                misses.push("chatters".into());
-            }
+            let misses = told_itself_misses(&c, 0.5);
             judge(
                 &mut verdicts,
                 format!("model = plant {name} {}", mode.name()),
@@ -289,6 +319,31 @@ fn without_a_gyro() {
                 &c,
                 misses,
             );
+        }
+    }
+    compare_with_known(&verdicts);
+}
+
+#[test]
+fn below_the_trim_airspeed_with_a_gyro() {
+    let mut verdicts = Verdicts::new();
+    for name in FILES {
+        let a = airframe(name);
+        for share in SLOW {
+            let slow = |mode| Scenario {
+                airspeed: Some(share * a.trim.airspeed),
+                ..scenario(mode, true)
+            };
+            for mode in feasible(&a, slow) {
+                let c = fly(ControllerKind::Composite, &slow(mode), &a, &a);
+                let misses = told_itself_misses(&c, SLOW_ERROR_DEG);
+                judge(
+                    &mut verdicts,
+                    format!("at {share} of trim airspeed {name} {}", mode.name()),
+                    &c,
+                    misses,
+                );
+            }
         }
     }
     compare_with_known(&verdicts);

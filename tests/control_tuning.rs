@@ -5,7 +5,8 @@
 
 use skyhold_control::{
     AirframeModel, Axes, AxisLoop, CompositeConfig, Controller, ControllerConfig, ControllerKind,
-    Error, MAX_STEP_GAIN, RATE_OVER_ATTITUDE, preset,
+    Error, MAX_STEP_GAIN, MIN_AIRSPEED_SCALE, NOISE_SHARE, RATE_OVER_ATTITUDE, REVERSAL_THRESHOLD,
+    preset,
 };
 use skyhold_sim::{Airframe, AirframeFile};
 
@@ -103,6 +104,94 @@ fn derived_gains_meet_the_rules_on_every_airframe_and_follow_its_authority() {
     let zagi = composite_for(&airframe("zagi_winglets"));
     let heavy = composite_for(&airframe("aerosonde_heavy"));
     assert!(zagi.tracking.ke1.pitch > 1.5 * heavy.tracking.ke1.pitch);
+}
+
+/// The standard deviation of each surface's per-step increment from the
+/// stated sensor noise, with gyro rates, at the airspeed scale `scale` (G
+/// that share of the nominal) and the gains `c` has there.
+fn surface_noise(c: &CompositeConfig, scale: f64) -> [f64; 3] {
+    let c = c.effective(true, scale);
+    let b = c.bandwidths;
+    let g_inv = c.effectiveness.nominal.matrix().try_inverse().unwrap() / scale;
+    let sigma: [f64; 3] = std::array::from_fn(|i| {
+        loop_of(&c, i, 1.0).increment_noise(b.attitude_noise, b.gyro_noise)
+    });
+    std::array::from_fn(|j| {
+        (0..3)
+            .map(|i| (g_inv[(j, i)] * sigma[i]).powi(2))
+            .sum::<f64>()
+            .sqrt()
+    })
+}
+
+#[test]
+fn below_the_trim_airspeed_the_loops_slow_so_the_noise_on_the_surfaces_stays_in_budget() {
+    for name in [
+        "aerosonde",
+        "aerosonde_first_edition",
+        "aerosonde_heavy",
+        "aerosonde_fast",
+        "zagi_winglets",
+    ] {
+        let c = composite_for(&airframe(name));
+        let k = c.tracking.airspeed_exponent.vector();
+        assert!(k.iter().all(|k| (0.0..=1.0).contains(k)), "{name}: {k:?}");
+        // At and above trim the gains are those derived.
+        for scale in [1.0, 1.44, 4.0] {
+            assert_eq!(c.effective(true, scale), c, "{name} at scale {scale}");
+        }
+        // Without gyro rates the airspeed changes nothing.
+        assert_eq!(c.effective(false, 0.5), c.effective(false, 1.0), "{name}");
+        let s = c.surfaces;
+        let budget = [
+            s.aileron.max - s.aileron.min,
+            s.elevator.max - s.elevator.min,
+            s.rudder.max - s.rudder.min,
+        ]
+        .map(|travel| travel * REVERSAL_THRESHOLD * NOISE_SHARE);
+        let at_trim = surface_noise(&c, 1.0);
+        let mut fixed = c;
+        fixed.tracking.airspeed_exponent = Axes::splat(0.0);
+        for scale in [0.8, 0.5, MIN_AIRSPEED_SCALE, 0.1] {
+            let slowed = c.effective(true, scale);
+            let f = scale.max(MIN_AIRSPEED_SCALE);
+            for i in 0..3 {
+                let expected = axis(&c.tracking.ke1, i) * f.powf(k[i]);
+                assert!((axis(&slowed.tracking.ke1, i) - expected).abs() <= 1e-12 * expected);
+                // Slowed as a whole: still stable over the whole G error.
+                let e = c.bandwidths.model_error;
+                for rho in [1.0 / e, 1.0, e] {
+                    let modes = loop_of(&slowed, i, rho).modes().unwrap();
+                    assert!(
+                        modes.iter().all(|&(r, _)| r < 1.0),
+                        "{name} axis {i} {modes:?}"
+                    );
+                }
+            }
+            let (noise, unscheduled) = (surface_noise(&c, f), surface_noise(&fixed, f));
+            for j in 0..3 {
+                // Never noisier than fixed gains; within the budget (or no
+                // worse than at trim) wherever the whole exponent held.
+                assert!(
+                    noise[j] <= unscheduled[j] * (1.0 + 1e-9),
+                    "{name} surface {j}"
+                );
+                if name == "aerosonde" {
+                    assert!(
+                        noise[j] <= budget[j].max(at_trim[j]) * 1.05,
+                        "{name} surface {j} at {scale}: {} > {}",
+                        noise[j],
+                        budget[j]
+                    );
+                }
+            }
+        }
+    }
+    // The Aerosonde's loops are all held back by the noise: every axis slows.
+    let k = composite_for(&airframe("aerosonde"))
+        .tracking
+        .airspeed_exponent;
+    assert!(k.vector().iter().all(|&k| k > 0.2), "{k:?}");
 }
 
 #[test]

@@ -8,6 +8,8 @@
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
+use crate::tuning::MIN_AIRSPEED_SCALE;
+
 pub use crate::indi_config::{IndiBandwidths, IndiConfig};
 
 /// One value per attitude axis (roll, pitch, yaw), used for diagonal gains.
@@ -290,6 +292,14 @@ pub struct TrackingConfig {
     /// attitude-only observer can carry.
     #[serde(default = "unit_axes")]
     pub no_gyro_speed: Axes,
+    /// On steps with gyro rates below the trim airspeed, every loop of each
+    /// axis is slowed by `s^k` (k this, in [0, 1]; `s = (V / V_trim)^2`,
+    /// the authority's share, at least `MIN_AIRSPEED_SCALE`): the same
+    /// sensor noise reaches the surfaces `1 / s` times larger as the
+    /// authority falls, and the derived `k` keeps it within the budget it
+    /// has at trim. 0 keeps the gains at every airspeed.
+    #[serde(default)]
+    pub airspeed_exponent: Axes,
 }
 
 fn unit_axes() -> Axes {
@@ -458,33 +468,57 @@ fn default_control_period() -> f64 {
 }
 
 impl CompositeConfig {
-    /// The gains in effect on a step with (`gyro`) or without gyro rates.
-    /// Without, the observer is the only rate source: its own injection
-    /// gains, disturbance-observer gain and output filter, and the attitude,
-    /// rate and auxiliary loops slowed by `tracking.no_gyro_speed`.
-    pub fn effective(&self, gyro: bool) -> Self {
-        if gyro {
-            return *self;
-        }
-        let slow = |a: Axes| {
-            Axes::from(
-                a.vector()
-                    .component_mul(&self.tracking.no_gyro_speed.vector()),
-            )
-        };
+    /// The gains in effect on a step with (`gyro`) or without gyro rates,
+    /// at the airspeed scale `(V / V_trim)^2` (1 when unknown). Without gyro
+    /// rates the observer is the only rate source: its own injection gains,
+    /// disturbance-observer gain and output filter, and the attitude, rate
+    /// and auxiliary loops slowed by `tracking.no_gyro_speed`. With them,
+    /// below the trim airspeed, each axis is slowed by
+    /// `tracking.airspeed_exponent`.
+    pub fn effective(&self, gyro: bool, airspeed_scale: f64) -> Self {
         let mut c = *self;
+        if gyro {
+            let k = self.tracking.airspeed_exponent.vector();
+            if airspeed_scale >= 1.0 || k == Vector3::zeros() {
+                return c;
+            }
+            let s = airspeed_scale.max(MIN_AIRSPEED_SCALE);
+            let f = k.map(|k| s.powf(k));
+            // A uniform slowing of every loop of the axis: its poles scale
+            // by f and the damping the derivation checked is kept.
+            c.slow_loops(&f);
+            let slow = |a: Axes| Axes::from(a.vector().component_mul(&f));
+            c.observer.c1 = slow(self.observer.c1);
+            c.observer.c2 = Axes::from(self.observer.c2.vector().component_mul(&f.map(|f| f * f)));
+            c.observer.gyro_gain = slow(self.observer.gyro_gain);
+            c.disturbance.k2 = slow(self.disturbance.k2);
+            c.tracking.output_bandwidth = slow(self.tracking.output_bandwidth);
+            // One virtual-control filter for all axes, the fastest axis's.
+            c.tracking.filter_time_constant = self.tracking.filter_time_constant / f.max();
+            return c;
+        }
         c.observer.c1 = self.observer.c1_no_gyro;
         c.observer.c2 = self.observer.c2_no_gyro;
         c.disturbance.k2 = self.disturbance.k2_no_gyro;
-        c.tracking.ke1 = slow(self.tracking.ke1);
-        c.tracking.ke2 = slow(self.tracking.ke2);
-        let kappa = self.tracking.no_gyro_speed.vector().map(|s| s * s);
-        c.tracking.cross_coupling =
-            Axes::from(self.tracking.cross_coupling.vector().component_mul(&kappa));
         c.tracking.output_bandwidth = self.tracking.output_bandwidth_no_gyro;
-        c.auxiliary.tau1 = slow(self.auxiliary.tau1);
-        c.auxiliary.tau2 = slow(self.auxiliary.tau2);
+        c.slow_loops(&self.tracking.no_gyro_speed.vector());
         c
+    }
+
+    /// Ke1, Ke2, tau1 and tau2 of each axis times `f`, the cross term (which
+    /// goes with Ke1^2) times `f^2`.
+    fn slow_loops(&mut self, f: &Vector3<f64>) {
+        let slow = |a: Axes| Axes::from(a.vector().component_mul(f));
+        self.tracking.ke1 = slow(self.tracking.ke1);
+        self.tracking.ke2 = slow(self.tracking.ke2);
+        self.tracking.cross_coupling = Axes::from(
+            self.tracking
+                .cross_coupling
+                .vector()
+                .component_mul(&f.map(|f| f * f)),
+        );
+        self.auxiliary.tau1 = slow(self.auxiliary.tau1);
+        self.auxiliary.tau2 = slow(self.auxiliary.tau2);
     }
 }
 

@@ -55,8 +55,8 @@ pub use presets::{
 };
 pub use step::{Estimates, StepInput, StepOutput};
 pub use tuning::{
-    AxisLoop, CompositeBandwidths, MAX_STEP_GAIN, NOISE_SHARE, ObserverBandwidth,
-    RATE_OVER_ATTITUDE, REVERSAL_THRESHOLD, derive_composite, derive_indi,
+    AxisLoop, CompositeBandwidths, MAX_STEP_GAIN, MIN_AIRSPEED_SCALE, NOISE_SHARE,
+    ObserverBandwidth, RATE_OVER_ATTITUDE, REVERSAL_THRESHOLD, derive_composite, derive_indi,
 };
 pub use violations::Violations;
 pub use yaw_reference::{GRAVITY, YawReference, coordinated_turn_rate};

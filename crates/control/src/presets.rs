@@ -159,6 +159,7 @@ fn composite_underived() -> CompositeConfig {
             output_bandwidth: Axes::splat(0.0),
             output_bandwidth_no_gyro: Axes::splat(0.0),
             no_gyro_speed: Axes::splat(1.0),
+            airspeed_exponent: Axes::splat(0.0),
         },
         effectiveness: EffectivenessConfig {
             nominal: model.nominal_effectiveness(),

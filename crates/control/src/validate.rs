@@ -140,6 +140,15 @@ fn composite(c: &mut Checker, cfg: &CompositeConfig) {
         },
     );
     c.axes(
+        "tracking.airspeed_exponent",
+        &cfg.tracking.airspeed_exponent,
+        |c, path, v| {
+            if !(v.is_finite() && (0.0..=1.0).contains(&v)) {
+                c.fail(path, format!("must be in [0, 1], got {v}"));
+            }
+        },
+    );
+    c.axes(
         "tracking.output_bandwidth_no_gyro",
         &cfg.tracking.output_bandwidth_no_gyro,
         Checker::non_negative,

@@ -213,8 +213,10 @@ impl Law for CompositeState {
     }
 
     fn advance(&mut self, cfg: &CompositeConfig, input: &StepInput) -> StepOutput {
-        // Without gyro rates the observer is the only rate source: its own gains.
-        let cfg = &cfg.effective(input.gyro.is_some());
+        // Without gyro rates the observer is the only rate source: its own
+        // gains; with them, below the trim airspeed, loops slowed for the noise.
+        let scale = airspeed_scale(input.airspeed, cfg.effectiveness.trim_airspeed);
+        let cfg = &cfg.effective(input.gyro.is_some(), scale);
         let propagated = self.propagate(cfg, input);
         self.command(cfg, input, &propagated)
     }

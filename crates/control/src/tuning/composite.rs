@@ -6,8 +6,8 @@ use nalgebra::{Matrix3, Vector3};
 use super::axis_loop::AxisLoop;
 use super::estimators::estimator_boost;
 use super::{
-    CompositeBandwidths, MAX_STEP_GAIN, MIN_DAMPING, MIN_DECAY_SHARE, NOISE_SHARE,
-    RATE_OVER_ATTITUDE, REVERSAL_THRESHOLD,
+    CompositeBandwidths, MAX_STEP_GAIN, MIN_AIRSPEED_SCALE, MIN_DAMPING, MIN_DECAY_SHARE,
+    NOISE_SHARE, RATE_OVER_ATTITUDE, REVERSAL_THRESHOLD,
 };
 use crate::airframe_model::NaturalDynamics;
 use crate::config::{Axes, CompositeConfig};
@@ -360,6 +360,47 @@ fn noise_limited(
     speed
 }
 
+/// Each axis's `k` of `tracking.airspeed_exponent`. At the airspeed scale
+/// `MIN_AIRSPEED_SCALE` G is that share of the nominal, and the speeds the
+/// noise rule allows there (through `G^-1 / s`, every axis at once) are
+/// `s^k` of those at trim; noise grows about as a power of speed, so the
+/// step interpolates between. The slowed loops are checked robust at
+/// `SCHEDULE_RUNGS` airspeeds down to the lowest (the airframe's own
+/// dynamics at each): a loop whose damping at the largest G error comes
+/// from the discrete step loses it as it slows, and then takes the largest
+/// smaller `k` that holds (0: its gains at every airspeed). `axis(i, speed,
+/// blend, boost, scale)` is the axis's noise spread and whether its loop is
+/// robust at that airspeed scale.
+fn airspeed_exponent(
+    with: &[(f64, f64); 3],
+    boost: &[f64; 3],
+    g_inv: &Matrix3<f64>,
+    budget: &Vector3<f64>,
+    axis: impl Fn(usize, f64, f64, f64, f64) -> (f64, bool),
+) -> [f64; 3] {
+    let speed: [f64; 3] = std::array::from_fn(|i| with[i].0);
+    let low = noise_limited(speed, &(g_inv / MIN_AIRSPEED_SCALE), budget, |i, s| {
+        axis(i, s, with[i].1, boost[i], MIN_AIRSPEED_SCALE).0
+    });
+    std::array::from_fn(|i| {
+        let (blend, boost) = (with[i].1, boost[i]);
+        let noise_k = ((low[i] / speed[i]).ln() / MIN_AIRSPEED_SCALE.ln()).clamp(0.0, 1.0);
+        let holds = |k: f64| {
+            (1..=SCHEDULE_RUNGS).all(|j| {
+                let scale = MIN_AIRSPEED_SCALE.powf(j as f64 / SCHEDULE_RUNGS as f64);
+                axis(i, speed[i] * scale.powf(k), blend, boost, scale).1
+            })
+        };
+        (0..SCHEDULE_RUNGS)
+            .map(|n| noise_k * (1.0 - n as f64 / SCHEDULE_RUNGS as f64))
+            .find(|&k| holds(k))
+            .unwrap_or(0.0)
+    })
+}
+
+/// Airspeeds (and smaller exponents) the airspeed schedule is checked at.
+const SCHEDULE_RUNGS: usize = 8;
+
 /// Derives the gains of a composite configuration whose bandwidths are
 /// enabled, for its nominal effectiveness, surfaces and control period;
 /// `natural` is the airframe's own per-axis dynamics when known. Leaves a
@@ -386,13 +427,17 @@ pub fn derive_composite(
         .try_inverse()
         .ok_or_else(|| Error::invalid("effectiveness.nominal", "matrix must be invertible"))?;
     let budget = thresholds(cfg) * NOISE_SHARE;
-    let variants = |i: usize| -> Vec<(f64, f64)> {
+    // The airframe's own dynamics at the airspeed scale `q` (`(V /
+    // V_trim)^2`): stiffness goes with the dynamic pressure, damping with
+    // it over V.
+    let variants_at = |i: usize, q: f64| -> Vec<(f64, f64)> {
         let mut v = vec![(0.0, 0.0)];
         if let Some(n) = natural {
-            v.push((n.damping[i], n.stiffness[i]));
+            v.push((n.damping[i] * q.sqrt(), n.stiffness[i] * q));
         }
         v
     };
+    let variants = |i: usize| variants_at(i, 1.0);
 
     // The speed rule 1 allows a loop of bandwidth `k` (rad/s at speed 1).
     let per_step = |k: f64| MAX_STEP_GAIN / (e * k * t);
@@ -452,6 +497,11 @@ pub fn derive_composite(
         },
     );
 
+    let exponent = airspeed_exponent(&with, &boost, &g_inv, &budget, |i, s, l, k, q| {
+        let a = axis_loop(&b, t, i, s, l, true, k);
+        (noise_of(&a), robust(&a, e, &variants_at(i, q)))
+    });
+
     for i in 0..3 {
         let ((s, l), (g, m)) = (with[i], without[i]);
         let with = axis_loop(&b, t, i, s, l, true, boost[i]);
@@ -475,6 +525,7 @@ pub fn derive_composite(
             without.output_bandwidth,
         );
         set(&mut cfg.tracking.no_gyro_speed, i, g / s);
+        set(&mut cfg.tracking.airspeed_exponent, i, exponent[i]);
     }
     // One virtual-control filter for all axes: the fastest axis's.
     cfg.tracking.filter_time_constant = (0..3)

@@ -23,6 +23,13 @@
 //!   (0.1% of each surface's travel, `chatter.rs` of the simulator and the
 //!   clients count reversals by it).
 //!
+//! - **The same at any airspeed.** G falls with the dynamic pressure, as
+//!   `s = (V / V_trim)^2`, and the same noise then reaches the surfaces `1 /
+//!   s` times larger. Below the trim airspeed every loop of an axis is slowed
+//!   by `s^k`, with `k` from the speeds the noise rule allows at
+//!   `MIN_AIRSPEED_SCALE` (`tracking.airspeed_exponent`), where the slowed
+//!   loop is checked robust again; above it the gains are those of trim.
+//!
 //! A configuration whose requested bandwidths break the first two rules is
 //! rejected with the loop named (`bandwidths.rate.pitch: ...`); the limits of
 //! the last two (and of the first, for the derived speed) are met by slowing
@@ -57,6 +64,10 @@ pub const RATE_OVER_ATTITUDE: f64 = 2.0;
 /// At 0.35 the worst case measured is 4.3 (the first-edition Aerosonde told
 /// the second edition's G), the nominal case 0.7 (docs/controller.md).
 pub const NOISE_SHARE: f64 = 0.35;
+/// The lowest airspeed scale `(V / V_trim)^2` the loops are slowed for
+/// (half the trim airspeed: below the stall of most airframes); slower
+/// flight keeps its gains.
+pub const MIN_AIRSPEED_SCALE: f64 = 0.25;
 /// A reversal counts when a command turns back by more than this share of its travel.
 pub const REVERSAL_THRESHOLD: f64 = 0.001;
 /// The slowest mode of the per-axis loop must decay at least at this share of

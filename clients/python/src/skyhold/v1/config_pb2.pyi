@@ -604,6 +604,7 @@ class TrackingConfig(_message.Message):
     OUTPUT_BANDWIDTH_NO_GYRO_FIELD_NUMBER: _builtins.int
     NO_GYRO_SPEED_FIELD_NUMBER: _builtins.int
     CROSS_COUPLING_FIELD_NUMBER: _builtins.int
+    AIRSPEED_EXPONENT_FIELD_NUMBER: _builtins.int
     filter_time_constant: _builtins.float
     reference_filter_bandwidth: _builtins.float
     cancel_injections: _builtins.bool
@@ -630,6 +631,13 @@ class TrackingConfig(_message.Message):
     def cross_coupling(self) -> Global___Axes:
         """Gain on the cross term g1^T e1 of the command (the paper's: 1)."""
 
+    @_builtins.property
+    def airspeed_exponent(self) -> Global___Axes:
+        """On steps with gyro rates below the trim airspeed, every loop of an axis
+        is slowed by s^k, s = (V / V_trim)^2 (at least 0.25), k this, in [0, 1]
+        (derived from the bandwidths; 0 keeps the gains at any airspeed).
+        """
+
     def __init__(
         self,
         *,
@@ -642,10 +650,11 @@ class TrackingConfig(_message.Message):
         output_bandwidth_no_gyro: Global___Axes | None = ...,
         no_gyro_speed: Global___Axes | None = ...,
         cross_coupling: Global___Axes | None = ...,
+        airspeed_exponent: Global___Axes | None = ...,
     ) -> None: ...
-    _HasFieldArgType: _TypeAlias = _typing.Literal["_cancel_injections", b"_cancel_injections", "_filter_time_constant", b"_filter_time_constant", "_reference_filter_bandwidth", b"_reference_filter_bandwidth", "cancel_injections", b"cancel_injections", "cross_coupling", b"cross_coupling", "filter_time_constant", b"filter_time_constant", "ke1", b"ke1", "ke2", b"ke2", "no_gyro_speed", b"no_gyro_speed", "output_bandwidth", b"output_bandwidth", "output_bandwidth_no_gyro", b"output_bandwidth_no_gyro", "reference_filter_bandwidth", b"reference_filter_bandwidth"]  # noqa: Y015
+    _HasFieldArgType: _TypeAlias = _typing.Literal["_cancel_injections", b"_cancel_injections", "_filter_time_constant", b"_filter_time_constant", "_reference_filter_bandwidth", b"_reference_filter_bandwidth", "airspeed_exponent", b"airspeed_exponent", "cancel_injections", b"cancel_injections", "cross_coupling", b"cross_coupling", "filter_time_constant", b"filter_time_constant", "ke1", b"ke1", "ke2", b"ke2", "no_gyro_speed", b"no_gyro_speed", "output_bandwidth", b"output_bandwidth", "output_bandwidth_no_gyro", b"output_bandwidth_no_gyro", "reference_filter_bandwidth", b"reference_filter_bandwidth"]  # noqa: Y015
     def HasField(self, field_name: _HasFieldArgType) -> _builtins.bool: ...
-    _ClearFieldArgType: _TypeAlias = _typing.Literal["_cancel_injections", b"_cancel_injections", "_filter_time_constant", b"_filter_time_constant", "_reference_filter_bandwidth", b"_reference_filter_bandwidth", "cancel_injections", b"cancel_injections", "cross_coupling", b"cross_coupling", "filter_time_constant", b"filter_time_constant", "ke1", b"ke1", "ke2", b"ke2", "no_gyro_speed", b"no_gyro_speed", "output_bandwidth", b"output_bandwidth", "output_bandwidth_no_gyro", b"output_bandwidth_no_gyro", "reference_filter_bandwidth", b"reference_filter_bandwidth"]  # noqa: Y015
+    _ClearFieldArgType: _TypeAlias = _typing.Literal["_cancel_injections", b"_cancel_injections", "_filter_time_constant", b"_filter_time_constant", "_reference_filter_bandwidth", b"_reference_filter_bandwidth", "airspeed_exponent", b"airspeed_exponent", "cancel_injections", b"cancel_injections", "cross_coupling", b"cross_coupling", "filter_time_constant", b"filter_time_constant", "ke1", b"ke1", "ke2", b"ke2", "no_gyro_speed", b"no_gyro_speed", "output_bandwidth", b"output_bandwidth", "output_bandwidth_no_gyro", b"output_bandwidth_no_gyro", "reference_filter_bandwidth", b"reference_filter_bandwidth"]  # noqa: Y015
     def ClearField(self, field_name: _ClearFieldArgType) -> None: ...
     _WhichOneofReturnType__cancel_injections: _TypeAlias = _typing.Literal["cancel_injections"]  # noqa: Y015
     _WhichOneofArgType__cancel_injections: _TypeAlias = _typing.Literal["_cancel_injections", b"_cancel_injections"]  # noqa: Y015

@@ -114,7 +114,8 @@ mirror!(DisturbanceObserverConfig { kinematic_enabled ; k1, k2, k2_no_gyro });
 mirror!(AuxiliaryConfig { zeta1_limit, zeta2_limit ; tau1, tau2 });
 mirror!(TrackingConfig {
     filter_time_constant, reference_filter_bandwidth, cancel_injections ;
-    ke1, ke2, cross_coupling, output_bandwidth, output_bandwidth_no_gyro, no_gyro_speed
+    ke1, ke2, cross_coupling, output_bandwidth, output_bandwidth_no_gyro, no_gyro_speed,
+    airspeed_exponent
 });
 mirror!(EffectivenessConfig {
     trim_airspeed, adaptation_enabled, gamma, min_scale, max_scale, radius, min_singular,
