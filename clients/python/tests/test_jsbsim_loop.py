@@ -180,3 +180,23 @@ def test_a_gyro_bias_is_fitted_and_without_the_fit_flown_into(client):
     for axis, bound in zip(cl.AXES, COMPOSITE_RMS_BOUND_DEG["c172x"]):
         rms = fitted["rms_tracking_error_deg"][axis]
         assert rms <= bound, f"fitted: composite RMS {axis} error {rms:.3f} deg > {bound} deg"
+
+
+# JSBSim's sensors are exact, so the composite is told an attitude noise of
+# about 0 (`measure_noise`). Its fault observer also fits a sensor offset
+# present from the start; one the healthy period's small motions cannot
+# resolve was once taken as real: the Concorde's pitch, 3.3 deg from its
+# first 2 s of trimmed flight in turbulence, then flown into (pitch RMS 2.9
+# deg against 0.4 without the fit). The resolution is now judged at no less
+# than 0.05 deg of noise (docs/controller.md, "An offset from the start").
+EXACT_SENSORS = ["--aircraft", "Concorde", "--duration", "6", "--turbulence", "4", "--seed", "1"]
+
+
+def test_exact_sensors_in_turbulence_are_not_read_as_a_sensor_offset(client):
+    args = jsbsim_loop.parser().parse_args(EXACT_SENSORS)
+    scenario = cl.scenario_from_args(args)
+    assert scenario.fault_deg is None and scenario.gyro_bias_fit
+    trace = cl.fly(client, "composite", jsbsim_loop.Template(args, scenario), scenario)
+    assert not trace.lost_control, trace.lost_reason
+    estimate = np.degrees(np.abs(trace.arrays("fault_estimate")))
+    assert estimate.max() < 0.5, f"a sensor fault of {estimate.max(axis=0)} deg read where none is"

@@ -34,6 +34,15 @@ const OFFSET_PRIOR: f64 = 0.2;
 /// deviation at the stated noise, rad (1 deg).
 const OFFSET_RESOLUTION: f64 = 0.0175;
 
+/// The least attitude noise an offset's resolution is judged at, rad (0.05
+/// deg): the fit's own kinematics (the trapezoid on the gyro's samples at
+/// the control rate) are good to about this over a period in turbulence, so
+/// an exact sensor, stated noiseless, does not make a weak regressor's
+/// estimate look resolved. (JSBSim's Concorde, exact sensors, stated
+/// 0.0004 deg: a pitch offset of 3.3 deg from the trim flight's first 2 s,
+/// resolved at the stated noise to 0.04 deg, at this floor to 5.4.)
+const OFFSET_NOISE_FLOOR: f64 = 0.05 * std::f64::consts::PI / 180.0;
+
 /// The residuals must show this many times the stated attitude noise for
 /// the significance tests to take theirs instead.
 const RESIDUAL_EXCESS: f64 = 1.5;
@@ -247,8 +256,8 @@ impl FaultObserver {
 
     /// The fit with the offset, when the period shows one: the solution,
     /// the inverse normal matrix, and which offset components it resolves
-    /// (their standard deviation at the stated noise within
-    /// `OFFSET_RESOLUTION`). Only those are judged and used: one the period
+    /// (their standard deviation at the stated noise, at least
+    /// `OFFSET_NOISE_FLOOR`, within `OFFSET_RESOLUTION`). Only those are judged and used: one the period
     /// hardly excites stays in the fit, so the bias is not left to explain
     /// it, but its estimate is whatever model error its weak regressor meets
     /// (a plant integrated by explicit Euler, fitted with the trapezoid, read
@@ -267,7 +276,8 @@ impl FaultObserver {
         let (cholesky, x) = pinned(n, m, fitted)?;
         let inverse = cholesky.inverse();
         let resolved: [bool; 2] = std::array::from_fn(|j| {
-            noise.attitude * inverse[(6 + j, 6 + j)].sqrt() <= OFFSET_RESOLUTION
+            noise.attitude.max(OFFSET_NOISE_FLOOR) * inverse[(6 + j, 6 + j)].sqrt()
+                <= OFFSET_RESOLUTION
         });
         let plausible = (0..2).all(|j| !resolved[j] || x[6 + j].abs() <= OFFSET_PRIOR);
         (resolved.contains(&true) && plausible && x.iter().all(|v| v.is_finite()))
