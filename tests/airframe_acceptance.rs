@@ -14,7 +14,10 @@
 //!   drift after 5 s <= 0.6 deg;
 //! - model = plant, with a gyro, flown at 0.6 and 0.8 of the trim airspeed
 //!   (a third and two thirds less authority): never lost, no chattering,
-//!   saturated <= 5% of steps, max error after 5 s <= 1.0 deg.
+//!   saturated <= 5% of steps, max error after 5 s <= 1.0 deg;
+//! - model = plant, with a gyro, the surfaces taking each command `LATENCY`
+//!   (two control periods) after its sample, the controller not told: the
+//!   lines of model = plant.
 //!
 //! Every case is printed with its numbers. The cases that do not meet a line
 //! are listed in `KNOWN` with the reason (docs/scenario.md, "Any airframe"):
@@ -48,6 +51,10 @@ const SLOW: [f64; 2] = [0.6, 0.8];
 /// (docs/controller.md, "Below the trim airspeed").
 const SLOW_ERROR_DEG: f64 = 1.0;
 
+/// The latency of the latency cases, s: two control periods at 100 Hz, the
+/// RPC and a servo's dead time (docs/controller.md, "Latency").
+const LATENCY: f64 = 0.02;
+
 /// The cases that miss a line, with why (see the module docs).
 const KNOWN: &[(&str, &str)] = &[
     (
@@ -62,6 +69,19 @@ const KNOWN: &[(&str, &str)] = &[
     (
         "at 0.8 of trim airspeed aerosonde_heavy coordinated",
         "as at trim: 1.1 deg",
+    ),
+    (
+        "latency 0.02 s aerosonde_first_edition coordinated",
+        "the latency, not told to the derivation, costs its pitch 0.17 deg: 0.57",
+    ),
+    ("latency 0.02 s aerosonde_heavy track", "as without latency"),
+    (
+        "latency 0.02 s aerosonde_heavy coordinated",
+        "as without latency",
+    ),
+    (
+        "latency 0.02 s zagi_winglets coordinated",
+        "as without latency",
     ),
     (
         "model = plant zagi_winglets coordinated",
@@ -344,6 +364,29 @@ fn below_the_trim_airspeed_with_a_gyro() {
                     misses,
                 );
             }
+        }
+    }
+    compare_with_known(&verdicts);
+}
+
+#[test]
+fn with_a_latency_and_a_gyro() {
+    let mut verdicts = Verdicts::new();
+    for name in FILES {
+        let a = airframe(name);
+        for mode in feasible_modes(&a, true) {
+            let s = Scenario {
+                latency: LATENCY,
+                ..scenario(mode, true)
+            };
+            let c = fly(ControllerKind::Composite, &s, &a, &a);
+            let misses = told_itself_misses(&c, 0.5);
+            judge(
+                &mut verdicts,
+                format!("latency {LATENCY} s {name} {}", mode.name()),
+                &c,
+                misses,
+            );
         }
     }
     compare_with_known(&verdicts);

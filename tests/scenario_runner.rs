@@ -179,3 +179,65 @@ fn an_invalid_scenario_or_airframe_is_rejected_with_its_field() {
     assert!(err.to_string().contains("airframe.inertia.jy"), "{err}");
     assert!(c.inputs.is_empty(), "nothing flew");
 }
+
+/// Commands nothing, then `command` from its `from`-th step on.
+struct StepAt {
+    from: usize,
+    steps: usize,
+    command: Vector3<f64>,
+}
+
+impl AttitudeController for StepAt {
+    fn step(&mut self, input: &StepInput) -> skyhold_control::Result<StepOutput> {
+        let mut out = fixed(if self.steps >= self.from {
+            self.command
+        } else {
+            Vector3::zeros()
+        })
+        .step(input)?;
+        out.unsaturated = out.command;
+        self.steps += 1;
+        Ok(out)
+    }
+}
+
+#[test]
+fn a_latency_delays_the_surfaces_by_it_and_is_not_saturation() {
+    let fly = |latency: f64| {
+        let mut scenario = Scenario::paper();
+        scenario.duration = 0.3;
+        scenario.latency = latency;
+        let mut c = StepAt {
+            from: 10,
+            steps: 0,
+            command: Vector3::new(0.1, 0.0, 0.0),
+        };
+        sim::run_with(&scenario, &Airframe::aerosonde(), 1, &mut c, "step").unwrap()
+    };
+    let (now, late) = (fly(0.0), fly(0.025));
+    // 25 ms at 100 Hz: the command of step 10 is on the surfaces at step 13
+    // (it took them 2.5 periods after its sample), and not before.
+    let aileron = |r: &sim::RunResult, k: usize| r.trace.samples[k].applied.x;
+    assert_eq!(aileron(&now, 10), 0.1);
+    assert_eq!((aileron(&late, 10), aileron(&late, 12)), (0.0, 0.0));
+    assert_eq!(aileron(&late, 13), 0.1);
+    // The plant is the same up to the command's arrival, and then answers it late.
+    let roll_rate = |r: &sim::RunResult, k: usize| r.trace.samples[k].rates.x;
+    for k in 0..=10 {
+        assert_eq!(roll_rate(&now, k), roll_rate(&late, k), "step {k}");
+    }
+    assert!(roll_rate(&now, 12) > roll_rate(&late, 12));
+    assert_eq!(late.summary.saturated_fraction, 0.0);
+    // A latency past the bound, or negative, is refused with its field.
+    let mut scenario = Scenario::paper();
+    scenario.latency = -0.01;
+    let err = sim::run_with(
+        &scenario,
+        &Airframe::aerosonde(),
+        1,
+        &mut fixed(Vector3::zeros()),
+        "x",
+    )
+    .unwrap_err();
+    assert!(err.to_string().contains("latency"), "{err}");
+}

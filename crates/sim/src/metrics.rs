@@ -41,6 +41,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::plant::saturate;
 use crate::scenario::Scenario;
 use crate::stop::Stop;
 use crate::trace::{Sample, Trace};
@@ -214,7 +215,10 @@ pub fn summarize(
     });
     let saturated = s
         .iter()
-        .filter(|x| x.output.saturated.iter().any(|&b| b) || x.applied != x.output.command)
+        .filter(|x| {
+            x.output.saturated.iter().any(|&b| b)
+                || saturate(&truth.limits, &x.output.command) != x.output.command
+        })
         .count();
     let share = |n: usize| {
         if s.is_empty() {

@@ -89,12 +89,7 @@ impl Plant {
 
     /// The deflections the surfaces actually take for `command`.
     pub fn saturate(&self, command: &Vector3<f64>) -> Vector3<f64> {
-        let l = &self.limits;
-        Vector3::new(
-            command.x.clamp(l.aileron.min, l.aileron.max),
-            command.y.clamp(l.elevator.min, l.elevator.max),
-            command.z.clamp(l.rudder.min, l.rudder.max),
-        )
+        saturate(&self.limits, command)
     }
 
     /// Angular acceleration without the disturbance: `f2(x) + G delta`.
@@ -175,6 +170,15 @@ pub fn euler_rates(phi: f64, theta: f64) -> Matrix3<f64> {
         0.0,
         sp / ct,
         cp / ct,
+    )
+}
+
+/// `command` within the surfaces' limits `l`, as the surfaces take it.
+pub fn saturate(l: &SurfaceLimits, command: &Vector3<f64>) -> Vector3<f64> {
+    Vector3::new(
+        command.x.clamp(l.aileron.min, l.aileron.max),
+        command.y.clamp(l.elevator.min, l.elevator.max),
+        command.z.clamp(l.rudder.min, l.rudder.max),
     )
 }
 

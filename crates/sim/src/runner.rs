@@ -2,6 +2,7 @@
 //! rate (100 Hz by default), its command held (zero-order hold) while the
 //! plant integrates at the plant rate (RK4, 1 kHz), every signal recorded.
 
+use std::collections::VecDeque;
 use std::time::Instant;
 
 use nalgebra::Vector3;
@@ -122,10 +123,10 @@ pub fn run_with(
     let mut flight = Flight::new(scenario, airframe, seed);
     for k in 0..flight.steps {
         let t = k as f64 * flight.dt;
-        let Some(command) = flight.control(t, controller) else {
+        if flight.control(t, controller).is_none() {
             break;
-        };
-        if !flight.integrate(t, &command) {
+        }
+        if !flight.integrate(t) {
             break;
         }
     }
@@ -162,6 +163,12 @@ struct Flight<'a> {
     steps: usize,
     samples: Vec<Sample>,
     stop: Option<Stop>,
+    /// The surfaces' command now, and the commands computed but not yet
+    /// taken (by the plant step they take effect at): the latency.
+    surfaces: Vector3<f64>,
+    pending: VecDeque<(usize, Vector3<f64>)>,
+    /// Plant steps flown so far.
+    plant_steps: usize,
 }
 
 impl<'a> Flight<'a> {
@@ -192,16 +199,15 @@ impl<'a> Flight<'a> {
             steps,
             samples: Vec::with_capacity(steps),
             stop: None,
+            surfaces: Vector3::zeros(),
+            pending: VecDeque::new(),
+            plant_steps: 0,
         }
     }
 
     /// Samples the sensors at `t`, steps the controller and records
     /// everything; `None` when the controller rejected the step.
-    fn control(
-        &mut self,
-        t: f64,
-        controller: &mut impl AttitudeController,
-    ) -> Option<Vector3<f64>> {
+    fn control(&mut self, t: f64, controller: &mut impl AttitudeController) -> Option<()> {
         let scenario = self.scenario;
         let state = self.plant.state();
         let fault = scenario.fault_at(t);
@@ -239,7 +245,10 @@ impl<'a> Flight<'a> {
             }
         };
         let step_time_ns = clock.elapsed().as_nanos() as u64;
-        let applied = self.plant.saturate(&output.command);
+        self.pending
+            .push_back((self.plant_steps + scenario.latency_steps(), output.command));
+        self.take_due_commands();
+        let applied = self.plant.saturate(&self.surfaces);
         let disturbance = scenario.disturbance_at(t);
         let acceleration = self.plant.angular_acceleration(&state, &applied) + disturbance;
         let tracking_error = (state.attitude - reference).map(wrap_angle);
@@ -262,18 +271,30 @@ impl<'a> Flight<'a> {
             output,
             step_time_ns,
         });
-        Some(output.command)
+        Some(())
     }
 
-    /// Integrates the plant over one control period with `command` held;
-    /// false when the run cannot go on.
-    fn integrate(&mut self, t: f64, command: &Vector3<f64>) -> bool {
+    /// The surfaces take every pending command due by now.
+    fn take_due_commands(&mut self) {
+        while let Some(&(due, command)) = self.pending.front()
+            && due <= self.plant_steps
+        {
+            self.surfaces = command;
+            self.pending.pop_front();
+        }
+    }
+
+    /// Integrates the plant over one control period, each plant step with
+    /// the surfaces' command then; false when the run cannot go on.
+    fn integrate(&mut self, t: f64) -> bool {
         let scenario = self.scenario;
         for j in 0..self.substeps {
+            self.take_due_commands();
             self.plant
-                .step(t + j as f64 * self.h, self.h, command, |tau| {
+                .step(t + j as f64 * self.h, self.h, &self.surfaces, |tau| {
                     scenario.disturbance_at(tau)
                 });
+            self.plant_steps += 1;
         }
         let next = self.plant.state();
         let dt = self.dt;

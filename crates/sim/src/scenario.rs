@@ -38,6 +38,11 @@ pub struct Scenario {
     /// Rate at which the controller is stepped, Hz; the plant rate must be a
     /// whole multiple of it (the command is held in between).
     pub control_rate_hz: f64,
+    /// Time from the sensors' sample to the surfaces' taking the command
+    /// computed from it, s (the transport and the RPC, the servo's dead
+    /// time), rounded to the plant's step; the surfaces hold the command
+    /// before it meanwhile. 0 in `paper`.
+    pub latency: f64,
     /// Airspeed of the flight, m/s; `None` takes the airframe's trim airspeed.
     pub airspeed: Option<f64>,
     /// Whether the controller is told the airspeed.
@@ -183,6 +188,9 @@ fn deg(x: f64, y: f64, z: f64) -> Vector3<f64> {
     Vector3::new(x.to_radians(), y.to_radians(), z.to_radians())
 }
 
+/// The longest latency a scenario may state, s.
+pub const MAX_LATENCY: f64 = 1.0;
+
 impl Scenario {
     /// The paper's Section 6 scenario (see the module docs).
     pub fn paper() -> Self {
@@ -191,6 +199,7 @@ impl Scenario {
             duration: 20.0,
             plant_rate_hz: 1000.0,
             control_rate_hz: 100.0,
+            latency: 0.0,
             airspeed: None,
             airspeed_to_controller: true,
             course: 0.0,
@@ -325,6 +334,11 @@ impl Scenario {
         (self.plant_rate_hz / self.control_rate_hz).round() as usize
     }
 
+    /// The latency in plant steps.
+    pub fn latency_steps(&self) -> usize {
+        (self.latency * self.plant_rate_hz).round() as usize
+    }
+
     pub fn validate(&self) -> Vec<FieldViolation> {
         let mut v = Violations::new();
         v.positive("duration", self.duration);
@@ -359,6 +373,12 @@ impl Scenario {
         }
         if self.gust.end < self.gust.start + self.gust.rise {
             v.fail("gust.end", "must be at or after gust.start + gust.rise");
+        }
+        if !(self.latency.is_finite() && (0.0..=MAX_LATENCY).contains(&self.latency)) {
+            v.fail(
+                "latency",
+                format!("must be in [0, {MAX_LATENCY}] s, got {}", self.latency),
+            );
         }
         v.non_negative("noise.attitude", self.noise.attitude);
         v.non_negative("noise.gyro", self.noise.gyro);
