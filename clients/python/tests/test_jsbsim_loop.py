@@ -187,8 +187,9 @@ def test_a_gyro_bias_is_fitted_and_without_the_fit_flown_into(client):
 # present from the start; one the healthy period's small motions cannot
 # resolve was once taken as real: the Concorde's pitch, 3.3 deg from its
 # first 2 s of trimmed flight in turbulence, then flown into (pitch RMS 2.9
-# deg against 0.4 without the fit). The resolution is now judged at no less
-# than 0.05 deg of noise (docs/controller.md, "An offset from the start").
+# deg against 0.4 without the fit), and the c172x's 0.66 deg. The fit's tests
+# now judge by no less than 0.05 deg of noise (docs/controller.md, "An offset
+# from the start").
 EXACT_SENSORS = ["--aircraft", "Concorde", "--duration", "6", "--turbulence", "4", "--seed", "1"]
 
 
