@@ -180,19 +180,20 @@ fn an_invalid_scenario_or_airframe_is_rejected_with_its_field() {
     assert!(c.inputs.is_empty(), "nothing flew");
 }
 
-/// Commands nothing, then `command` from its `from`-th step on.
+/// Commands `before`, then `after` from its `from`-th step on.
 struct StepAt {
     from: usize,
     steps: usize,
-    command: Vector3<f64>,
+    before: Vector3<f64>,
+    after: Vector3<f64>,
 }
 
 impl AttitudeController for StepAt {
     fn step(&mut self, input: &StepInput) -> skyhold_control::Result<StepOutput> {
         let mut out = fixed(if self.steps >= self.from {
-            self.command
+            self.after
         } else {
-            Vector3::zeros()
+            self.before
         })
         .step(input)?;
         out.unsaturated = out.command;
@@ -203,6 +204,10 @@ impl AttitudeController for StepAt {
 
 #[test]
 fn a_latency_delays_the_surfaces_by_it_and_is_not_saturation() {
+    // The surfaces start at trim, where the first commands hold them.
+    let airframe = Airframe::aerosonde();
+    let trim = airframe.trim_deflections();
+    let step = trim + Vector3::new(0.1, 0.0, 0.0);
     let fly = |latency: f64| {
         let mut scenario = Scenario::paper();
         scenario.duration = 0.3;
@@ -210,23 +215,28 @@ fn a_latency_delays_the_surfaces_by_it_and_is_not_saturation() {
         let mut c = StepAt {
             from: 10,
             steps: 0,
-            command: Vector3::new(0.1, 0.0, 0.0),
+            before: trim,
+            after: step,
         };
-        sim::run_with(&scenario, &Airframe::aerosonde(), 1, &mut c, "step").unwrap()
+        sim::run_with(&scenario, &airframe, 1, &mut c, "step").unwrap()
     };
     let (now, late) = (fly(0.0), fly(0.025));
     // 25 ms at 100 Hz: the command of step 10 is on the surfaces at step 13
     // (it took them 2.5 periods after its sample), and not before.
     let aileron = |r: &sim::RunResult, k: usize| r.trace.samples[k].applied.x;
-    assert_eq!(aileron(&now, 10), 0.1);
-    assert_eq!((aileron(&late, 10), aileron(&late, 12)), (0.0, 0.0));
-    assert_eq!(aileron(&late, 13), 0.1);
+    assert_eq!(late.trace.samples[0].applied, trim);
+    assert_eq!(aileron(&now, 10), step.x);
+    assert_eq!((aileron(&late, 10), aileron(&late, 12)), (trim.x, trim.x));
+    assert_eq!(aileron(&late, 13), step.x);
     // The plant is the same up to the command's arrival, and then answers it late.
     let roll_rate = |r: &sim::RunResult, k: usize| r.trace.samples[k].rates.x;
     for k in 0..=10 {
         assert_eq!(roll_rate(&now, k), roll_rate(&late, k), "step {k}");
     }
     assert!(roll_rate(&now, 12) > roll_rate(&late, 12));
+    // Rounded to the plant's 1 ms, not to the control period: at 25 ms the
+    // command has acted 5 ms by step 13, at 30 ms not yet.
+    assert!(roll_rate(&late, 13) > roll_rate(&fly(0.03), 13));
     assert_eq!(late.summary.saturated_fraction, 0.0);
     // A latency past the bound, or negative, is refused with its field.
     let mut scenario = Scenario::paper();

@@ -487,13 +487,13 @@ impl CompositeConfig {
             // A uniform slowing of every loop of the axis: its poles scale
             // by f and the damping the derivation checked is kept.
             c.slow_loops(&f);
-            let slow = |a: Axes| Axes::from(a.vector().component_mul(&f));
-            c.observer.c1 = slow(self.observer.c1);
-            c.observer.c2 = Axes::from(self.observer.c2.vector().component_mul(&f.map(|f| f * f)));
-            c.observer.gyro_gain = slow(self.observer.gyro_gain);
-            c.disturbance.k2 = slow(self.disturbance.k2);
-            c.tracking.output_bandwidth = slow(self.tracking.output_bandwidth);
-            // One virtual-control filter for all axes, the fastest axis's.
+            c.observer.c1 = scaled(self.observer.c1, &f);
+            c.observer.c2 = scaled(self.observer.c2, &f.map(|f| f * f));
+            c.observer.gyro_gain = scaled(self.observer.gyro_gain, &f);
+            c.disturbance.k2 = scaled(self.disturbance.k2, &f);
+            c.tracking.output_bandwidth = scaled(self.tracking.output_bandwidth, &f);
+            // One virtual-control filter for all axes: slowed by the least
+            // slowed axis, so it is never slower than any axis's own.
             c.tracking.filter_time_constant = self.tracking.filter_time_constant / f.max();
             return c;
         }
@@ -508,18 +508,17 @@ impl CompositeConfig {
     /// Ke1, Ke2, tau1 and tau2 of each axis times `f`, the cross term (which
     /// goes with Ke1^2) times `f^2`.
     fn slow_loops(&mut self, f: &Vector3<f64>) {
-        let slow = |a: Axes| Axes::from(a.vector().component_mul(f));
-        self.tracking.ke1 = slow(self.tracking.ke1);
-        self.tracking.ke2 = slow(self.tracking.ke2);
-        self.tracking.cross_coupling = Axes::from(
-            self.tracking
-                .cross_coupling
-                .vector()
-                .component_mul(&f.map(|f| f * f)),
-        );
-        self.auxiliary.tau1 = slow(self.auxiliary.tau1);
-        self.auxiliary.tau2 = slow(self.auxiliary.tau2);
+        self.tracking.ke1 = scaled(self.tracking.ke1, f);
+        self.tracking.ke2 = scaled(self.tracking.ke2, f);
+        self.tracking.cross_coupling = scaled(self.tracking.cross_coupling, &f.map(|f| f * f));
+        self.auxiliary.tau1 = scaled(self.auxiliary.tau1, f);
+        self.auxiliary.tau2 = scaled(self.auxiliary.tau2, f);
     }
+}
+
+/// Each axis of `a` times its factor in `f`.
+fn scaled(a: Axes, f: &Vector3<f64>) -> Axes {
+    Axes::from(a.vector().component_mul(f))
 }
 
 /// Standard backstepping on the raw measurements (the paper's comparison).

@@ -163,8 +163,9 @@ struct Flight<'a> {
     steps: usize,
     samples: Vec<Sample>,
     stop: Option<Stop>,
-    /// The surfaces' command now, and the commands computed but not yet
-    /// taken (by the plant step they take effect at): the latency.
+    /// The surfaces' command now (at trim until the first arrives), and the
+    /// commands computed but not yet taken (by the plant step they take
+    /// effect at): the latency.
     surfaces: Vector3<f64>,
     pending: VecDeque<(usize, Vector3<f64>)>,
     /// Plant steps flown so far.
@@ -199,7 +200,7 @@ impl<'a> Flight<'a> {
             steps,
             samples: Vec::with_capacity(steps),
             stop: None,
-            surfaces: Vector3::zeros(),
+            surfaces: airframe.trim_deflections(),
             pending: VecDeque::new(),
             plant_steps: 0,
         }

@@ -82,6 +82,28 @@ pub struct SensorNoise {
     pub gyro: f64,
 }
 
+/// The least attitude noise the healthy period and the fit judge by, rad
+/// (0.05 deg): the fit's own kinematics (the trapezoid on the gyro's samples
+/// at the control rate) are good to about this over a period in turbulence,
+/// and that error is not white, so an exact sensor, stated noiseless, with
+/// residuals as small, would make whatever a weak regressor absorbs of it
+/// stand out. (JSBSim's sensors are exact, stated 0.0004 deg: from the first
+/// 2 s of trimmed flight in turbulence the Concorde's fit resolved a pitch
+/// offset of 3.3 deg to 0.04 deg, the c172x's one of 0.66 deg to 0.1 deg,
+/// and both were flown into.)
+pub(super) const FIT_NOISE_FLOOR: f64 = 0.05 * std::f64::consts::PI / 180.0;
+
+impl SensorNoise {
+    /// The noise as the healthy period and the fit take it: the attitude's
+    /// at least `FIT_NOISE_FLOOR`.
+    fn judged(&self) -> Self {
+        Self {
+            attitude: self.attitude.max(FIT_NOISE_FLOOR),
+            ..*self
+        }
+    }
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct FaultObserver {
     /// s_hat, rad.
@@ -194,6 +216,7 @@ impl FaultObserver {
         noise: &SensorNoise,
         dt: f64,
     ) -> bool {
+        let noise = &noise.judged();
         let Some(w) = gyro else {
             self.referenced = false;
             return false;
@@ -214,11 +237,7 @@ impl FaultObserver {
         // off, a bias makes the mean lag the samples by `b t / 2`, past the
         // check within the period for a bias of 0.4 deg/s.
         let predictable = fitting || self.bias_fitted;
-        if self.window_left > 0.0
-            && noise.attitude > 0.0
-            && self.restarts < MAX_RESTARTS
-            && predictable
-        {
+        if self.window_left > 0.0 && self.restarts < MAX_RESTARTS && predictable {
             // The prediction: the fit so far while fitting, else the mean;
             // none (nothing checked, nothing counted) when the fit cannot
             // be solved yet.

@@ -34,17 +34,6 @@ const OFFSET_PRIOR: f64 = 0.2;
 /// deviation at the stated noise, rad (1 deg).
 const OFFSET_RESOLUTION: f64 = 0.0175;
 
-/// The least attitude noise the fit's tests judge by, rad (0.05 deg): the
-/// fit's own kinematics (the trapezoid on the gyro's samples at the control
-/// rate) are good to about this over a period in turbulence, and that error
-/// is not white, so an exact sensor, stated noiseless, with residuals as
-/// small, would make whatever a weak regressor absorbs of it stand out.
-/// (JSBSim's sensors are exact, stated 0.0004 deg: from the first 2 s of
-/// trimmed flight in turbulence the Concorde's fit resolved a pitch offset
-/// of 3.3 deg to 0.04 deg, the c172x's one of 0.66 deg to 0.1 deg, and both
-/// were flown into.)
-const FIT_NOISE_FLOOR: f64 = 0.05 * std::f64::consts::PI / 180.0;
-
 /// The residuals must show this many times the stated attitude noise for
 /// the significance tests to take theirs instead.
 const RESIDUAL_EXCESS: f64 = 1.5;
@@ -147,7 +136,7 @@ impl FaultObserver {
     }
 
     /// The attitude noise the significance tests judge by: the stated one
-    /// (at least `FIT_NOISE_FLOOR`), unless the residuals show clearly more
+    /// (`SensorNoise::judged`), unless the residuals show clearly more
     /// (`RESIDUAL_EXCESS` times it: their own spread over a period's
     /// hundreds of rows is a few percent, and the gyro's walk in them is
     /// counted apart).
@@ -157,7 +146,6 @@ impl FaultObserver {
         x: &SVector<f64, P>,
         m: &SVector<f64, P>,
     ) -> f64 {
-        let stated = stated.max(FIT_NOISE_FLOOR);
         let shown = self.residual_sigma(x, m);
         if shown > RESIDUAL_EXCESS * stated {
             shown
@@ -260,8 +248,8 @@ impl FaultObserver {
 
     /// The fit with the offset, when the period shows one: the solution,
     /// the inverse normal matrix, and which offset components it resolves
-    /// (their standard deviation at the stated noise, at least
-    /// `FIT_NOISE_FLOOR`, within `OFFSET_RESOLUTION`). Only those are judged and used: one the period
+    /// (their standard deviation at the judged noise within
+    /// `OFFSET_RESOLUTION`). Only those are judged and used: one the period
     /// hardly excites stays in the fit, so the bias is not left to explain
     /// it, but its estimate is whatever model error its weak regressor meets
     /// (a plant integrated by explicit Euler, fitted with the trapezoid, read
@@ -280,8 +268,7 @@ impl FaultObserver {
         let (cholesky, x) = pinned(n, m, fitted)?;
         let inverse = cholesky.inverse();
         let resolved: [bool; 2] = std::array::from_fn(|j| {
-            noise.attitude.max(FIT_NOISE_FLOOR) * inverse[(6 + j, 6 + j)].sqrt()
-                <= OFFSET_RESOLUTION
+            noise.attitude * inverse[(6 + j, 6 + j)].sqrt() <= OFFSET_RESOLUTION
         });
         let plausible = (0..2).all(|j| !resolved[j] || x[6 + j].abs() <= OFFSET_PRIOR);
         (resolved.contains(&true) && plausible && x.iter().all(|v| v.is_finite()))

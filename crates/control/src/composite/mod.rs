@@ -217,7 +217,7 @@ impl Law for CompositeState {
         // gains; with them, below the trim airspeed, loops slowed for the noise.
         let scale = airspeed_scale(input.airspeed, cfg.effectiveness.trim_airspeed);
         let cfg = &cfg.effective(input.gyro.is_some(), scale);
-        let propagated = self.propagate(cfg, input);
+        let propagated = self.propagate(cfg, input, scale);
         self.command(cfg, input, &propagated)
     }
 }
@@ -225,10 +225,10 @@ impl Law for CompositeState {
 impl CompositeState {
     /// Propagates every estimate over the past interval with the command
     /// that acted over it, then adapts the NN terms at the new estimates.
-    fn propagate(&mut self, cfg: &CompositeConfig, input: &StepInput) -> Propagated {
+    /// `scale` is the airspeed's share of the dynamic pressure at trim.
+    fn propagate(&mut self, cfg: &CompositeConfig, input: &StepInput, scale: f64) -> Propagated {
         let dt = input.dt;
         let y = input.attitude;
-        let scale = airspeed_scale(input.airspeed, cfg.effectiveness.trim_airspeed);
         let gate = in_range(&cfg.sensor_range, &y);
 
         if !self.initialised {
