@@ -35,9 +35,34 @@ import jsbsim_sweep  # noqa: E402
 # What `jsbsim_sweep.py` flies with JSBSim 1.3.3 (the wheel's version in
 # clients/python/pyproject.toml), and the MuJoCo Aerosonde.
 MODELS = (
-    "B747", "Boeing314", "C130", "Concorde", "DHC6", "F80C", "J3Cub", "MD11", "OV10", "SGS", "T37",
-    "T38", "XB-70", "c172p", "c172r", "c172x", "c182", "c310", "f15", "f16", "minisgs", "p51d", "pa28", "pc7",
-    "sgs126", "sgs233", "t6texan2", jsbsim_sweep.MUJOCO,
+    "B747",
+    "Boeing314",
+    "C130",
+    "Concorde",
+    "DHC6",
+    "F80C",
+    "J3Cub",
+    "MD11",
+    "OV10",
+    "SGS",
+    "T37",
+    "T38",
+    "XB-70",
+    "c172p",
+    "c172r",
+    "c172x",
+    "c182",
+    "c310",
+    "f15",
+    "f16",
+    "minisgs",
+    "p51d",
+    "pa28",
+    "pc7",
+    "sgs126",
+    "sgs233",
+    "t6texan2",
+    jsbsim_sweep.MUJOCO,
 )
 CI_MODELS = ("c172x", "DHC6", "minisgs", jsbsim_sweep.MUJOCO)
 FULL = bool(os.environ.get("SKYHOLD_FULL_SWEEP"))
@@ -46,13 +71,44 @@ EXCLUDED = {
     "737": "opens a network input socket",
     **{name: "does not answer its surfaces in flight" for name in ("fokker50", "L17")},
     "blank": "JSBSim cannot load it",
-    **{name: "the surface does not move with its command" for name in (
-        "787-8", "A4", "B17", "Camel", "F4N", "Pterosaur", "Short_S23", "Submarine_Scout", "f104", "fokker100",
-        "global5000", "pogo-jsbsim")},
+    **{
+        name: "the surface does not move with its command"
+        for name in (
+            "787-8",
+            "A4",
+            "B17",
+            "Camel",
+            "F4N",
+            "Pterosaur",
+            "Short_S23",
+            "Submarine_Scout",
+            "f104",
+            "fokker100",
+            "global5000",
+            "pogo-jsbsim",
+        )
+    },
     "A320": "no travel around trim",
-    **{name: "neither JSBSim's trim nor the fallback trimmed" for name in (
-        "F450", "J246", "L410", "Shuttle", "X15", "ah1s", "ball", "ballx", "dr1", "f22", "mk82", "paraglider",
-        "weather-balloon", "wrightFlyer1903", "x24b")},
+    **{
+        name: "neither JSBSim's trim nor the fallback trimmed"
+        for name in (
+            "F450",
+            "J246",
+            "L410",
+            "Shuttle",
+            "X15",
+            "ah1s",
+            "ball",
+            "ballx",
+            "dr1",
+            "f22",
+            "mk82",
+            "paraglider",
+            "weather-balloon",
+            "wrightFlyer1903",
+            "x24b",
+        )
+    },
     "ZLT-NT": "SVD did not converge",
 }
 # Known misses, measured by `make sweep` (docs/closed_loops.md, "Every JSBSim
@@ -72,6 +128,27 @@ KNOWN = {
     (jsbsim_sweep.MUJOCO, False): "RMS 6.9 > cascade 6.4 deg",
 }
 FLOWN = MODELS if FULL else CI_MODELS
+# docs/closed_loops.md's sweep table is the measured sweep. The verdict
+# compares with the cascade only, and the composite's RMS once grew to six
+# times the table with every verdict passing (docs/controller.md, "An offset
+# from the start"): past the table's figure by more than this share (and 0.05
+# deg) it fails. The flights are seeded, so the figures repeat on a platform.
+DOCUMENTED_RMS_MARGIN = 1.1
+
+
+def documented_rms() -> dict:
+    """(aircraft, gyro) -> the composite's RMS in docs/closed_loops.md's
+    sweep table (the rows under its `| aircraft | gyro | composite RMS` header)."""
+    lines = (Path(__file__).resolve().parents[3] / "docs" / "closed_loops.md").read_text().splitlines()
+    start = next(i for i, line in enumerate(lines) if line.startswith("| aircraft | gyro | composite RMS"))
+    table = {}
+    for line in lines[start + 2 :]:
+        if not line.startswith("|"):
+            break
+        cells = [c.strip() for c in line.strip("|").split("|")]
+        if cells[2] != "lost":
+            table[(cells[0], cells[1] == "yes")] = float(cells[2])
+    return table
 
 
 @pytest.fixture(scope="module")
@@ -95,3 +172,15 @@ def test_composite_meets_the_acceptance(results, name, gyro, request):
         request.applymarker(pytest.mark.xfail(reason=KNOWN[(name, gyro)], strict=True))
     why = jsbsim_sweep.verdict(result, gyro)
     assert not why, f"{name} {'with' if gyro else 'without'} a gyro: {why}"
+
+
+@pytest.mark.parametrize("gyro", [True, False], ids=["gyro", "no_gyro"])
+@pytest.mark.parametrize("name", FLOWN)
+def test_composite_rms_stays_at_the_documented_figure(results, name, gyro):
+    documented = documented_rms().get((name, gyro))
+    assert documented is not None, f"{name} has no composite RMS in docs/closed_loops.md's sweep table"
+    c = results[name]["controllers"]["composite" + ("" if gyro else "_no_gyro")]
+    assert not c["lost_control"], c["lost_reason"]
+    rms = jsbsim_sweep.total_rms(c)
+    bound = DOCUMENTED_RMS_MARGIN * documented + 0.05
+    assert rms <= bound, f"{name}: composite RMS {rms:.2f} deg, documented {documented:.2f} (bound {bound:.2f})"
