@@ -21,6 +21,7 @@ account for.
 
 from __future__ import annotations
 
+import functools
 import os
 import sys
 from pathlib import Path
@@ -136,6 +137,7 @@ FLOWN = MODELS if FULL else CI_MODELS
 DOCUMENTED_RMS_MARGIN = 1.1
 
 
+@functools.cache
 def documented_rms() -> dict:
     """(aircraft, gyro) -> the composite's RMS in docs/closed_loops.md's
     sweep table (the rows under its `| aircraft | gyro | composite RMS` header)."""

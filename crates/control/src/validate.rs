@@ -142,11 +142,7 @@ fn composite(c: &mut Checker, cfg: &CompositeConfig) {
     c.axes(
         "tracking.airspeed_exponent",
         &cfg.tracking.airspeed_exponent,
-        |c, path, v| {
-            if !(v.is_finite() && (0.0..=1.0).contains(&v)) {
-                c.fail(path, format!("must be in [0, 1], got {v}"));
-            }
-        },
+        |c, path, v| c.between(path, v, 0.0, 1.0),
     );
     c.axes(
         "tracking.output_bandwidth_no_gyro",

@@ -43,6 +43,13 @@ impl Violations {
         }
     }
 
+    /// `lo <= v <= hi`.
+    pub fn between(&mut self, path: &str, v: f64, lo: f64, hi: f64) {
+        if self.finite(path, v) && !(lo..=hi).contains(&v) {
+            self.fail(path, format!("must be in [{lo}, {hi}], got {v}"));
+        }
+    }
+
     /// `|v| < bound`.
     pub fn within(&mut self, path: &str, v: f64, bound: f64) {
         if self.finite(path, v) && v.abs() >= bound {

@@ -374,12 +374,7 @@ impl Scenario {
         if self.gust.end < self.gust.start + self.gust.rise {
             v.fail("gust.end", "must be at or after gust.start + gust.rise");
         }
-        if !(self.latency.is_finite() && (0.0..=MAX_LATENCY).contains(&self.latency)) {
-            v.fail(
-                "latency",
-                format!("must be in [0, {MAX_LATENCY}] s, got {}", self.latency),
-            );
-        }
+        v.between("latency", self.latency, 0.0, MAX_LATENCY);
         v.non_negative("noise.attitude", self.noise.attitude);
         v.non_negative("noise.gyro", self.noise.gyro);
         let vectors = [

@@ -368,19 +368,20 @@ fn noise_limited(
 /// `SCHEDULE_RUNGS` airspeeds down to the lowest (the airframe's own
 /// dynamics at each): a loop whose damping at the largest G error comes
 /// from the discrete step loses it as it slows, and then takes the largest
-/// smaller `k` that holds (0: its gains at every airspeed). `axis(i, speed,
-/// blend, boost, scale)` is the axis's noise spread and whether its loop is
-/// robust at that airspeed scale.
+/// smaller `k` that holds (0: its gains at every airspeed). `noise(i,
+/// speed, blend, boost)` is the axis's noise spread, `robust(i, speed,
+/// blend, boost, scale)` whether its loop is robust at that airspeed scale.
 fn airspeed_exponent(
     with: &[(f64, f64); 3],
     boost: &[f64; 3],
     g_inv: &Matrix3<f64>,
     budget: &Vector3<f64>,
-    axis: impl Fn(usize, f64, f64, f64, f64) -> (f64, bool),
+    noise: impl Fn(usize, f64, f64, f64) -> f64,
+    robust: impl Fn(usize, f64, f64, f64, f64) -> bool,
 ) -> [f64; 3] {
     let speed: [f64; 3] = std::array::from_fn(|i| with[i].0);
     let low = noise_limited(speed, &(g_inv / MIN_AIRSPEED_SCALE), budget, |i, s| {
-        axis(i, s, with[i].1, boost[i], MIN_AIRSPEED_SCALE).0
+        noise(i, s, with[i].1, boost[i])
     });
     std::array::from_fn(|i| {
         let (blend, boost) = (with[i].1, boost[i]);
@@ -388,7 +389,7 @@ fn airspeed_exponent(
         let holds = |k: f64| {
             (1..=SCHEDULE_RUNGS).all(|j| {
                 let scale = MIN_AIRSPEED_SCALE.powf(j as f64 / SCHEDULE_RUNGS as f64);
-                axis(i, speed[i] * scale.powf(k), blend, boost, scale).1
+                robust(i, speed[i] * scale.powf(k), blend, boost, scale)
             })
         };
         (0..SCHEDULE_RUNGS)
@@ -497,10 +498,14 @@ pub fn derive_composite(
         },
     );
 
-    let exponent = airspeed_exponent(&with, &boost, &g_inv, &budget, |i, s, l, k, q| {
-        let a = axis_loop(&b, t, i, s, l, true, k);
-        (noise_of(&a), robust(&a, e, &variants_at(i, q)))
-    });
+    let exponent = airspeed_exponent(
+        &with,
+        &boost,
+        &g_inv,
+        &budget,
+        |i, s, l, k| noise_of(&axis_loop(&b, t, i, s, l, true, k)),
+        |i, s, l, k, q| robust(&axis_loop(&b, t, i, s, l, true, k), e, &variants_at(i, q)),
+    );
 
     for i in 0..3 {
         let ((s, l), (g, m)) = (with[i], without[i]);
