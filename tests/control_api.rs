@@ -111,6 +111,24 @@ fn bad_inputs_name_their_fields_and_leave_the_state_unchanged() {
 }
 
 #[test]
+fn a_huge_value_is_repeated_in_exponent_form_not_in_its_301_digits() {
+    let mut c = Controller::new(&preset(ControllerKind::Composite, "default").unwrap()).unwrap();
+    let mut bad = input(0);
+    bad.dt = 1e300;
+    bad.airspeed = Some(-f64::MAX);
+    let text = c.step(&bad).unwrap_err().to_string();
+    assert!(
+        text.contains("got 1e300") && text.contains("got -1.7976931348623157e308"),
+        "{text}"
+    );
+    assert!(text.len() < 200, "{text}");
+    // Ordinary values read as written.
+    bad.dt = -0.5;
+    bad.airspeed = None;
+    assert!(c.step(&bad).unwrap_err().to_string().contains("got -0.5"));
+}
+
+#[test]
 fn a_non_finite_result_is_an_error_and_commits_nothing() {
     // Finite but absurd inputs overflow the arithmetic.
     let mut c = Controller::new(&preset(ControllerKind::Composite, "default").unwrap()).unwrap();

@@ -242,6 +242,91 @@ fn breaking_a_rule_is_rejected_with_the_loop_named() {
     assert_eq!(fields(err), ["bandwidths.output.roll"]);
 }
 
+/// Runs a derivation on its own thread: one that never returns (as an
+/// unbounded eigenvalue iteration on a badly scaled loop once did) fails
+/// here instead of holding the test, or a server's create, forever.
+fn derived(mut config: ControllerConfig, model: Option<AirframeModel>) -> Result<(), Error> {
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let result = match &model {
+            Some(m) => config.for_airframe(m),
+            None => config.derive_gains(None),
+        };
+        let _ = tx.send(result);
+    });
+    rx.recv_timeout(std::time::Duration::from_secs(300))
+        .expect("the derivation returns")
+}
+
+fn description(e: Error) -> String {
+    match e {
+        Error::InvalidArgument(v) => v
+            .into_iter()
+            .map(|v| v.to_string())
+            .collect::<Vec<_>>()
+            .join("; "),
+        other => panic!("expected InvalidArgument, got {other:?}"),
+    }
+}
+
+#[test]
+fn a_vehicle_the_derivation_cannot_serve_is_refused_naming_what_is_wrong() {
+    let default = |kind| preset(kind, "default").unwrap();
+    let aerosonde = AirframeModel::aerosonde;
+    for kind in [ControllerKind::Composite, ControllerKind::Backstepping] {
+        // No travel, or no number: refused on the surface before any loop is tried.
+        let mut model = aerosonde();
+        model.surfaces.aileron.min = 0.0;
+        model.surfaces.aileron.max = 0.0;
+        let err = derived(default(kind), Some(model)).unwrap_err();
+        assert_eq!(fields(err), ["airframe.surfaces.aileron.max"], "{kind}");
+        let mut config = default(kind);
+        config.for_airframe(&aerosonde()).unwrap();
+        let mut no_period = config.clone();
+        match &mut no_period {
+            ControllerConfig::Composite(c) => {
+                c.control_period = 0.0;
+                c.surfaces.elevator.min = f64::NAN;
+            }
+            ControllerConfig::Backstepping(c) => {
+                c.control_period = 0.0;
+                c.surfaces.elevator.min = f64::NAN;
+            }
+            _ => unreachable!("two kinds"),
+        }
+        let err = derived(no_period, None).unwrap_err();
+        assert_eq!(
+            fields(err),
+            ["surfaces.elevator.min", "control_period"],
+            "{kind}"
+        );
+
+        // Valid numbers that leave the noise no room: a surface of 1e-6 rad,
+        // a rudder of a millionth of the Aerosonde's, air of 1e-9 kg/m^3.
+        let mut tiny_travel = aerosonde();
+        tiny_travel.surfaces.aileron.min = -1e-6;
+        tiny_travel.surfaces.aileron.max = 1e-6;
+        let mut no_rudder = aerosonde();
+        no_rudder.moments.C_n_delta_r = -1e-6;
+        no_rudder.moments.C_l_delta_r = 0.0;
+        let mut no_air = aerosonde();
+        no_air.atmosphere.rho = 1e-9;
+        for model in [tiny_travel, no_rudder, no_air] {
+            let err = derived(default(kind), Some(model)).unwrap_err();
+            let text = description(err.clone());
+            assert!(text.contains("stated sensor noise"), "{kind}: {text}");
+            let expected = match kind {
+                ControllerKind::Composite => "bandwidths.disturbance.",
+                _ => "effectiveness",
+            };
+            assert!(
+                fields(err).iter().all(|f| f.starts_with(expected)),
+                "{kind}: {text}"
+            );
+        }
+    }
+}
+
 #[test]
 fn explicit_gains_override_and_the_paper_preset_stays_raw() {
     let mut c = composite_for(&AirframeModel::aerosonde());

@@ -44,6 +44,17 @@ pub const MAX_ECHO_CHARS: usize = 64;
 /// `text` as an error message repeats it: quoted, and cut to
 /// `MAX_ECHO_CHARS` characters (with `...` and the full length) so that a
 /// huge value cannot make the error itself too large to deliver.
+/// A number as an error message repeats it: as written when short, in
+/// exponent form when its digits would run long (`1e300`, not 301 digits).
+pub fn number(v: f64) -> String {
+    let plain = v.to_string();
+    if plain.len() <= 24 {
+        plain
+    } else {
+        format!("{v:e}")
+    }
+}
+
 pub fn echo(text: &str) -> String {
     match text.char_indices().nth(MAX_ECHO_CHARS) {
         None => format!("{text:?}"),

@@ -47,7 +47,7 @@ pub use angles::{euler_kinematics, euler_kinematics_inverse, wrap_angle};
 pub use composite::effectiveness_admissible;
 pub use config::*;
 pub use controller::Controller;
-pub use error::{Error, FieldViolation, MAX_ECHO_CHARS, Result, echo, join_path};
+pub use error::{Error, FieldViolation, MAX_ECHO_CHARS, Result, echo, join_path, number};
 pub use kind::{ControllerKind, UnknownKind};
 pub use model::airspeed_scale;
 pub use presets::{
@@ -56,7 +56,8 @@ pub use presets::{
 pub use step::{Estimates, StepInput, StepOutput};
 pub use tuning::{
     AxisLoop, CompositeBandwidths, MAX_STEP_GAIN, MIN_AIRSPEED_SCALE, NOISE_SHARE,
-    ObserverBandwidth, RATE_OVER_ATTITUDE, REVERSAL_THRESHOLD, derive_composite, derive_indi,
+    NOISE_SHARE_PERIOD, ObserverBandwidth, RATE_OVER_ATTITUDE, REVERSAL_THRESHOLD,
+    derive_composite, derive_indi, noise_share,
 };
 pub use violations::Violations;
 pub use yaw_reference::{GRAVITY, YawReference, coordinated_turn_rate};

@@ -7,7 +7,7 @@ use nalgebra::Vector3;
 
 use crate::composite::MAX_GRID;
 use crate::config::*;
-use crate::error::{FieldViolation, Result, join_path as join};
+use crate::error::{FieldViolation, Result, join_path as join, number};
 use crate::kind::ControllerKind;
 use crate::step::StepInput;
 
@@ -47,6 +47,23 @@ impl Checker {
             );
         }
     }
+}
+
+/// The fields the gain derivation reads (`tuning`), checked before it runs:
+/// it has no meaning, and no bound on its work, for a surface without
+/// travel, a period that is not one or a model that is not finite.
+pub(crate) fn derivation_inputs(
+    surfaces: &SurfaceLimits,
+    control_period: f64,
+    nominal: &EffectivenessMatrix,
+    trim_airspeed: f64,
+) -> Vec<FieldViolation> {
+    let mut c = Checker::default();
+    c.surfaces("surfaces", surfaces);
+    c.positive("control_period", control_period);
+    c.effectiveness("effectiveness.nominal", nominal);
+    c.positive("effectiveness.trim_airspeed", trim_airspeed);
+    c.into_vec()
 }
 
 fn composite(c: &mut Checker, cfg: &CompositeConfig) {
@@ -325,7 +342,7 @@ fn vector(c: &mut Checker, prefix: &str, names: [&str; 3], v: &Vector3<f64>) {
         if !v[i].is_finite() {
             c.fail(
                 join(prefix, names[i]),
-                format!("must be finite, got {}", v[i]),
+                format!("must be finite, got {}", number(v[i])),
             );
         }
     }
@@ -345,7 +362,7 @@ pub fn validate_input(input: &StepInput, max_dt: f64, requires_gyro: bool) -> Re
     if !input.dt.is_finite() || input.dt <= 0.0 || input.dt > max_dt {
         c.fail(
             "dt",
-            format!("must be in (0, {max_dt}] s, got {}", input.dt),
+            format!("must be in (0, {max_dt}] s, got {}", number(input.dt)),
         );
     }
     vector(&mut c, "attitude", ANGLES, &input.attitude);
@@ -357,7 +374,10 @@ pub fn validate_input(input: &StepInput, max_dt: f64, requires_gyro: bool) -> Re
     if let Some(v) = input.airspeed
         && (!v.is_finite() || v <= 0.0)
     {
-        c.fail("airspeed", format!("must be finite and > 0 m/s, got {v}"));
+        c.fail(
+            "airspeed",
+            format!("must be finite and > 0 m/s, got {}", number(v)),
+        );
     }
     vector(&mut c, "reference", ANGLES, &input.reference);
     if let Some(r) = &input.reference_rates {

@@ -5,7 +5,7 @@
 
 use crate::airframe_model::{AirframeModel, NaturalDynamics};
 use crate::config::{Axes, ControllerConfig};
-use crate::error::{Error, Result};
+use crate::error::{Error, FieldViolation, Result};
 use crate::presets::composite_default;
 use crate::tuning::{derive_composite, derive_indi};
 
@@ -62,7 +62,7 @@ impl ControllerConfig {
                 composite.effectiveness.nominal = c.effectiveness;
                 composite.effectiveness.trim_airspeed = c.trim_airspeed;
                 composite.control_period = c.control_period;
-                derive_composite(&mut composite, natural).map_err(|e| e.prefixed("composite"))?;
+                derive_composite(&mut composite, natural).map_err(backstepping_paths)?;
                 c.ke1 = composite.tracking.ke1;
                 c.ke2 = composite.tracking.ke2;
                 Ok(())
@@ -71,4 +71,38 @@ impl ControllerConfig {
             ControllerConfig::Cascade(_) => Ok(()),
         }
     }
+}
+
+/// A derivation failure of the composite `default` that backstepping takes
+/// its gains from, by backstepping's own fields: the inputs it shares keep
+/// their names, and a loop that cannot be made robust is the vehicle's
+/// (backstepping has no bandwidths to lower).
+fn backstepping_paths(e: Error) -> Error {
+    let Error::InvalidArgument(violations) = e else {
+        return e;
+    };
+    Error::InvalidArgument(
+        violations
+            .into_iter()
+            .map(|v| match v.field.as_str() {
+                "effectiveness.nominal" => FieldViolation::new("effectiveness", v.description),
+                "effectiveness.trim_airspeed" => {
+                    FieldViolation::new("trim_airspeed", v.description)
+                }
+                f if f.starts_with("effectiveness.nominal.") => FieldViolation::new(
+                    f.replacen("effectiveness.nominal.", "effectiveness.", 1),
+                    v.description,
+                ),
+                f if f.starts_with("bandwidths.") => FieldViolation::new(
+                    "effectiveness",
+                    format!(
+                        "no attitude and rate gains derive for this vehicle (the composite \
+                         default's {f}: {})",
+                        v.description
+                    ),
+                ),
+                _ => v,
+            })
+            .collect(),
+    )
 }

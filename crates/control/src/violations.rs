@@ -5,7 +5,7 @@
 //! this crate's validation and for the simulator's files.
 
 use crate::config::{Axes, Range, SurfaceLimits};
-use crate::error::{Error, FieldViolation, Result, join_path};
+use crate::error::{Error, FieldViolation, Result, join_path, number};
 
 #[derive(Debug, Default)]
 pub struct Violations {
@@ -26,34 +26,37 @@ impl Violations {
         if v.is_finite() {
             true
         } else {
-            self.fail(path, format!("must be finite, got {v}"));
+            self.fail(path, format!("must be finite, got {}", number(v)));
             false
         }
     }
 
     pub fn positive(&mut self, path: &str, v: f64) {
         if self.finite(path, v) && v <= 0.0 {
-            self.fail(path, format!("must be > 0, got {v}"));
+            self.fail(path, format!("must be > 0, got {}", number(v)));
         }
     }
 
     pub fn non_negative(&mut self, path: &str, v: f64) {
         if self.finite(path, v) && v < 0.0 {
-            self.fail(path, format!("must be >= 0, got {v}"));
+            self.fail(path, format!("must be >= 0, got {}", number(v)));
         }
     }
 
     /// `lo <= v <= hi`.
     pub fn between(&mut self, path: &str, v: f64, lo: f64, hi: f64) {
         if self.finite(path, v) && !(lo..=hi).contains(&v) {
-            self.fail(path, format!("must be in [{lo}, {hi}], got {v}"));
+            self.fail(path, format!("must be in [{lo}, {hi}], got {}", number(v)));
         }
     }
 
     /// `|v| < bound`.
     pub fn within(&mut self, path: &str, v: f64, bound: f64) {
         if self.finite(path, v) && v.abs() >= bound {
-            self.fail(path, format!("must be within +/-{bound}, got {v}"));
+            self.fail(
+                path,
+                format!("must be within +/-{bound}, got {}", number(v)),
+            );
         }
     }
 

@@ -64,7 +64,8 @@ pub fn run(
 /// model `model` (its surface limits, trim airspeed and nominal
 /// effectiveness, and the gains derived for them, `for_airframe`), the
 /// scenario's control period and yaw mode and, for `composite`, the attitude
-/// sensor's range (when the scenario clips). `model` is the plant's airframe
+/// sensor's range (when the scenario clips) and the sensors' noise (when
+/// they have any: the paper's equals the preset's). `model` is the plant's airframe
 /// unless a mismatch is wanted.
 pub fn configure_for(
     scenario: &Scenario,
@@ -78,6 +79,12 @@ pub fn configure_for(
             c.yaw_mode = scenario.yaw_mode;
             if scenario.clipping {
                 c.sensor_range = scenario.sensor_range;
+            }
+            // Told its sensors as a user states theirs: the noise rule and
+            // the fault observer's tests are the vehicle's, not the preset's.
+            if scenario.noise.enabled {
+                c.bandwidths.attitude_noise = scenario.noise.attitude;
+                c.bandwidths.gyro_noise = scenario.noise.gyro;
             }
         }
         ControllerConfig::Backstepping(c) => {

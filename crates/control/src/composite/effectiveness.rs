@@ -66,6 +66,8 @@ type Regressor = SMatrix<f64, P, 1>;
 /// (1/s^2) may take.
 const MAX_RATE_COEFFICIENT: f64 = 500.0;
 const MAX_STIFFNESS: f64 = 5000.0;
+/// Iterations the singular values of a 3x3 may take (a finite one takes a few).
+const SVD_ITERATIONS: usize = 1_000;
 
 /// The second-order filters of one 3-vector signal and their last output.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -160,7 +162,11 @@ impl<'a> Admissible<'a> {
         let normalised = self.normalised(theta);
         let deviation = self.normalised(&(theta - self.nominal));
         let ball = (0..3).all(|i| deviation.row(i).norm() <= c.radius * (1.0 + 1e-9));
-        let singular = normalised.singular_values().min() >= c.min_singular * (1.0 - 1e-9);
+        // Bounded: nalgebra's `singular_values` iterates until convergence,
+        // which a non-finite matrix never reaches.
+        let singular = normalised
+            .try_svd(false, false, f64::EPSILON, SVD_ITERATIONS)
+            .is_some_and(|svd| svd.singular_values.min() >= c.min_singular * (1.0 - 1e-9));
         diagonal && ball && singular
     }
 }

@@ -45,6 +45,10 @@ const X1: usize = 0;
 const X2: usize = 1;
 const VF: usize = 6;
 
+/// Iterations the eigenvalues of M may take: a converging 12x12 takes some
+/// tens.
+const SCHUR_ITERATIONS: usize = 10_000;
+
 /// One axis of the loop: the controller's gains on a step with or without
 /// gyro rates, the control period, and the plant it flies.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -191,8 +195,14 @@ impl AxisLoop {
             return None;
         }
         let (m, _, _) = self.matrices();
+        // Bounded: nalgebra's `complex_eigenvalues` iterates until the
+        // Schur form converges, which a badly scaled M (gains near zero
+        // against a filter near infinity) never does. Not converging counts
+        // as not stable.
+        let schur = m.try_schur(f64::EPSILON, SCHUR_ITERATIONS)?;
         Some(
-            m.complex_eigenvalues()
+            schur
+                .complex_eigenvalues()
                 .iter()
                 .map(|z| {
                     let r = z.norm();

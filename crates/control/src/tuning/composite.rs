@@ -7,7 +7,7 @@ use super::axis_loop::AxisLoop;
 use super::estimators::estimator_boost;
 use super::{
     CompositeBandwidths, MAX_STEP_GAIN, MIN_AIRSPEED_SCALE, MIN_DAMPING, MIN_DECAY_SHARE,
-    NOISE_SHARE, RATE_OVER_ATTITUDE, REVERSAL_THRESHOLD,
+    RATE_OVER_ATTITUDE, REVERSAL_THRESHOLD, noise_share,
 };
 use crate::airframe_model::NaturalDynamics;
 use crate::config::{Axes, CompositeConfig};
@@ -169,7 +169,8 @@ const BLENDS: [f64; 5] = [0.0, 0.25, 0.5, 0.75, 1.0];
 
 /// For every axis the fastest speed within the per-step limit and the noise
 /// budget, and the first blend at which the loop is then robust (at that
-/// speed or down to a quarter of it); `None` for an axis where none is.
+/// speed or down to a quarter of it); for an axis where none is, the speed
+/// the limits allowed at the last blend.
 fn solve(
     start: [f64; 3],
     g_inv: &Matrix3<f64>,
@@ -177,7 +178,7 @@ fn solve(
     noise: impl Fn(usize, f64, f64) -> f64,
     step_limit: impl Fn(usize, f64) -> f64,
     robust: impl Fn(usize, f64, f64) -> bool,
-) -> [Option<(f64, f64)>; 3] {
+) -> [std::result::Result<(f64, f64), f64>; 3] {
     let mut blend = [0usize; 3];
     loop {
         let mut speed = start;
@@ -195,7 +196,9 @@ fn solve(
             }
         }
         if !retry {
-            return std::array::from_fn(|i| found[i].map(|s| (s, BLENDS[blend[i]])));
+            return std::array::from_fn(|i| {
+                found[i].map(|s| (s, BLENDS[blend[i]])).ok_or(speed[i])
+            });
         }
     }
 }
@@ -290,21 +293,39 @@ fn robust_speed(start: f64, robust: impl Fn(f64) -> bool) -> Option<f64> {
         .find(|&s| robust(s))
 }
 
-fn not_robust(axis: usize, mode: &str, model_error: f64) -> FieldViolation {
-    FieldViolation::new(
-        format!("bandwidths.disturbance{mode}.{}", AXES[axis]),
+/// Below this share of its requested bandwidths, an axis the noise slowed
+/// is reported as slowed by the noise, not as a loop to retune.
+const NOISE_BOUND_SPEED: f64 = 0.05;
+
+/// An axis no speed and blend makes robust; `speed` is the share of its
+/// requested bandwidths the noise and the control rate allowed.
+fn not_robust(axis: usize, mode: &str, model_error: f64, speed: f64) -> FieldViolation {
+    let (name, without) = (
+        AXES[axis],
+        if mode.is_empty() {
+            ""
+        } else {
+            " without a gyro"
+        },
+    );
+    let description = if speed < NOISE_BOUND_SPEED {
         format!(
-            "the {} loops{} do not keep every mode decaying (damping >= {MIN_DAMPING}) for a G \
-             error up to {model_error}x at any speed the noise and the control rate allow: \
-             lower the disturbance observer, gyro or output bandwidths relative to the rate loop",
-            AXES[axis],
-            if mode.is_empty() {
-                ""
-            } else {
-                " without a gyro"
-            },
-        ),
-    )
+            "the stated sensor noise, through G^-1 onto surfaces that reverse at \
+             {REVERSAL_THRESHOLD} of their travel, allows the {name} loops{without} only \
+             {speed:.1e} of their bandwidths, too slow to keep every mode decaying for a G \
+             error up to {model_error}x: the vehicle's authority about this axis, its surfaces' \
+             travel or the stated noise (bandwidths.attitude_noise, bandwidths.gyro_noise) \
+             leaves the loop no room"
+        )
+    } else {
+        format!(
+            "the {name} loops{without} do not keep every mode decaying (damping >= \
+             {MIN_DAMPING}) for a G error up to {model_error}x at any speed the noise and the \
+             control rate allow (at most {speed:.2} of the requested bandwidths): lower the \
+             disturbance observer, gyro or output bandwidths relative to the rate loop"
+        )
+    };
+    FieldViolation::new(format!("bandwidths.disturbance{mode}.{name}"), description)
 }
 
 /// Reversal threshold of each surface, rad.
@@ -414,7 +435,15 @@ pub fn derive_composite(
     if !cfg.bandwidths.enabled {
         return Ok(());
     }
-    let violations = check_composite_requested(cfg);
+    let mut violations = crate::validate::derivation_inputs(
+        &cfg.surfaces,
+        cfg.control_period,
+        &cfg.effectiveness.nominal,
+        cfg.effectiveness.trim_airspeed,
+    );
+    if violations.is_empty() {
+        violations = check_composite_requested(cfg);
+    }
     if !violations.is_empty() {
         return Err(Error::InvalidArgument(violations));
     }
@@ -427,7 +456,7 @@ pub fn derive_composite(
         .matrix()
         .try_inverse()
         .ok_or_else(|| Error::invalid("effectiveness.nominal", "matrix must be invertible"))?;
-    let budget = thresholds(cfg) * NOISE_SHARE;
+    let budget = thresholds(cfg) * noise_share(t);
     // The airframe's own dynamics at the airspeed scale `q` (`(V /
     // V_trim)^2`): stiffness goes with the dynamic pressure, damping with
     // it over V.
@@ -454,8 +483,8 @@ pub fn derive_composite(
     );
     let mut violations = Vec::new();
     let with: [(f64, f64); 3] = std::array::from_fn(|i| {
-        with[i].unwrap_or_else(|| {
-            violations.push(not_robust(i, "", e));
+        with[i].unwrap_or_else(|speed| {
+            violations.push(not_robust(i, "", e, speed));
             (1.0, 0.0)
         })
     });
@@ -474,8 +503,8 @@ pub fn derive_composite(
         |i, s, l| robust(&axis_loop(&b, t, i, s, l, false, 1.0), e, &[(0.0, 0.0)]),
     );
     let without: [(f64, f64); 3] = std::array::from_fn(|i| {
-        without[i].unwrap_or_else(|| {
-            violations.push(not_robust(i, "_no_gyro", e));
+        without[i].unwrap_or_else(|speed| {
+            violations.push(not_robust(i, "_no_gyro", e, speed));
             (1.0, 0.0)
         })
     });

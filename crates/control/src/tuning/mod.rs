@@ -21,7 +21,9 @@
 //! - **No chatter from noise.** The applied command's per-step increment due to
 //!   the stated sensor noise stays below `NOISE_SHARE` of the reversal threshold
 //!   (0.1% of each surface's travel, `chatter.rs` of the simulator and the
-//!   clients count reversals by it).
+//!   clients count reversals by it) at 100 Hz, and at other control rates
+//!   below the share that passes the threshold as often per second
+//!   (`noise_share.rs`).
 //!
 //! - **The same at any airspeed.** G falls with the dynamic pressure, as
 //!   `s = (V / V_trim)^2`, and the same noise then reaches the surfaces `1 /
@@ -42,6 +44,7 @@ mod bandwidths;
 mod composite;
 mod estimators;
 mod indi;
+mod noise_share;
 
 pub use axis_loop::AxisLoop;
 pub(crate) use axis_loop::output_filter_step;
@@ -50,13 +53,14 @@ pub(crate) use composite::check_composite;
 pub use composite::derive_composite;
 pub(crate) use indi::check_indi;
 pub use indi::derive_indi;
+pub use noise_share::{NOISE_SHARE_PERIOD, noise_share};
 
 /// Largest per-step loop gain allowed at the largest G error.
 pub const MAX_STEP_GAIN: f64 = 1.5;
 /// The rate loop's bandwidth at the weakest authority over the attitude loop's.
 pub const RATE_OVER_ATTITUDE: f64 = 2.0;
 /// The noise-driven command step (one standard deviation) as a share of the
-/// reversal threshold. Measured on the simulator (paper scenario, 8 seeds,
+/// reversal threshold at 100 Hz (`noise_share` gives it at other rates). Measured on the simulator (paper scenario, 8 seeds,
 /// worst surface): at the nominal G 0.5 gave 2.5 reversals/s and 0.6 gave
 /// 5.9 (the flag is at 5); but G_hat adapts, and a true authority a third
 /// of the nominal triples the surfaces' share of the same noise once it is
