@@ -433,3 +433,26 @@ async fn the_session_limit_is_resource_exhausted_until_one_is_deleted() {
     create(&mut client, "l3", ControllerKind::Backstepping).await;
     server.stop().await;
 }
+
+#[tokio::test]
+async fn a_step_with_several_mistakes_names_them_all() {
+    let server = TestServer::start().await;
+    let mut client = server.client().await;
+    create(&mut client, "several", ControllerKind::Composite).await;
+    let mut zero = step_request("several", 0);
+    zero.dt = -1.0;
+    zero.gyro.as_mut().unwrap().q = f64::NAN;
+    let mut missing = step_request("several", 1);
+    missing.attitude = None;
+    missing.dt = -1e300;
+    for (request, fields) in [
+        (zero, vec!["sequence", "dt", "gyro.q"]),
+        (missing, vec!["attitude", "dt"]),
+    ] {
+        let status = client.step(request).await.unwrap_err();
+        assert_eq!(status.code(), Code::InvalidArgument, "{status:?}");
+        assert_eq!(violated_fields(&status), fields, "{status:?}");
+        assert!(status.message().len() < 300, "{}", status.message());
+    }
+    assert_eq!(session_info(&mut client, "several").await.last_sequence, 0);
+}

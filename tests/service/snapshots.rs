@@ -129,6 +129,13 @@ async fn bad_snapshots_are_invalid_argument_naming_the_field_and_change_nothing(
     lying.session.as_mut().unwrap().last_sequence = 3;
     let mut wrong_kind = good.clone();
     wrong_kind.session.as_mut().unwrap().kind = ControllerKind::Cascade as i32;
+    // The state is what is restored: an edited description would be
+    // ignored silently, so every field of it must say what the state holds.
+    let edited = |edit: &dyn Fn(&mut proto::SessionSnapshot)| {
+        let mut s = good.clone();
+        edit(&mut s);
+        s
+    };
     for (field, snapshot) in [
         refused("snapshot.state", damaged),
         refused("snapshot.format_version", foreign),
@@ -136,6 +143,54 @@ async fn bad_snapshots_are_invalid_argument_naming_the_field_and_change_nothing(
         refused("snapshot.state", not_ours),
         refused("snapshot.session.last_sequence", lying),
         refused("snapshot.session.kind", wrong_kind),
+        refused(
+            "snapshot.session.kind",
+            edited(&|s| s.session.as_mut().unwrap().kind = 99),
+        ),
+        refused(
+            "snapshot.session.preset",
+            edited(&|s| s.session.as_mut().unwrap().preset = "paper".into()),
+        ),
+        refused(
+            "snapshot.session.session_id",
+            edited(&|s| s.session.as_mut().unwrap().session_id = "other".into()),
+        ),
+        refused(
+            "snapshot.session.owner",
+            edited(&|s| s.session.as_mut().unwrap().owner = "mallory".into()),
+        ),
+        refused(
+            "snapshot.session.state",
+            edited(&|s| s.session.as_mut().unwrap().state = proto::SessionState::Failed as i32),
+        ),
+        refused(
+            "snapshot.session.config",
+            edited(&|s| {
+                let config = s.session.as_mut().unwrap().config.as_mut().unwrap();
+                let Some(proto::controller_config::Kind::Composite(c)) = config.kind.as_mut()
+                else {
+                    panic!("a composite configuration: {config:?}")
+                };
+                c.tracking.as_mut().unwrap().ke1.as_mut().unwrap().roll = Some(123.0);
+            }),
+        ),
+        refused(
+            "snapshot.last_response",
+            edited(&|s| {
+                s.last_response
+                    .as_mut()
+                    .unwrap()
+                    .command
+                    .as_mut()
+                    .unwrap()
+                    .aileron += 0.1
+            }),
+        ),
+        refused(
+            "snapshot.last_response",
+            edited(&|s| s.last_response = None),
+        ),
+        refused("snapshot.session", edited(&|s| s.session = None)),
     ] {
         let status = client
             .restore_session(restore(snapshot, "dst", false))

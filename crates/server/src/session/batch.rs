@@ -150,7 +150,10 @@ impl SessionStore {
             match earlier {
                 Some(j) => Err(self.rejected(Error::invalid(
                     "session_id",
-                    format!("the session is already stepped by {label}[{j}] of this batch"),
+                    format!(
+                        "the session is already in {label}[{j}] of this batch (a session is \
+                         stepped at most once per batch, whether or not that item is accepted)"
+                    ),
                 ))),
                 None => self.step(
                     caller,

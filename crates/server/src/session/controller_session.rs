@@ -10,7 +10,7 @@ use skyhold_control::{Controller, ControllerConfig, ControllerKind, StepInput, S
 
 use super::fault_injection;
 use super::state::SessionState;
-use crate::error::{Error, Precondition, Result};
+use crate::error::{Error, FieldViolation, Precondition, Result};
 
 /// The outcome of one accepted step, as answered to the client (and answered
 /// again, unchanged, to a retry of the same sequence number).
@@ -196,7 +196,13 @@ impl Session {
             });
         }
         if sequence == 0 {
-            return Err(Error::invalid("sequence", "must be at least 1"));
+            // Every mistake at once: the input's own, as the next attempt would find them.
+            let mut violations = vec![FieldViolation::new("sequence", "must be at least 1")];
+            let checked = input.and_then(|i| Ok(self.controller.validate_input(&i)?));
+            if let Err(Error::InvalidArgument(more)) = checked {
+                violations.extend(more);
+            }
+            return Err(Error::InvalidArgument(violations));
         }
         if let Some(last) = self.last
             && sequence == last.sequence

@@ -2,9 +2,10 @@
 //! (the encoding of `session::checkpoint`); the other fields describe it,
 //! and a snapshot whose description disagrees with its state is refused.
 
+use skyhold_control::echo;
 use skyhold_proto as proto;
 
-use super::config::kind_from_proto;
+use super::config::{kind_from_proto, overlay};
 use super::session::session_info;
 use super::step::step_response;
 use crate::error::{Error, FieldViolation, Result};
@@ -49,37 +50,96 @@ pub fn snapshot_from_proto(snapshot: Option<proto::SessionSnapshot>) -> Result<S
         };
         Error::invalid(field, unreadable.to_string())
     })?;
-    if let Some(info) = &snapshot.session {
-        let last_sequence = decoded.last.map_or(0, |r| r.sequence);
-        let mut disagree = Vec::new();
-        let mut check = |field: &str, stated: String, actual: String| {
-            if stated != actual {
-                disagree.push(FieldViolation::new(
-                    format!("snapshot.session.{field}"),
-                    format!("says {stated}, but the state holds {actual}"),
-                ));
-            }
-        };
-        if let Ok(kind) = kind_from_proto(info.kind) {
-            check(
-                "kind",
-                kind.to_string(),
-                decoded.controller.kind().to_string(),
-            );
-        }
-        check(
-            "step_count",
-            info.step_count.to_string(),
-            decoded.step_count.to_string(),
-        );
-        check(
-            "last_sequence",
-            info.last_sequence.to_string(),
-            last_sequence.to_string(),
-        );
-        if !disagree.is_empty() {
-            return Err(Error::InvalidArgument(disagree));
-        }
+    let Some(info) = &snapshot.session else {
+        return Err(Error::invalid(
+            "snapshot.session",
+            "required: the description of the state, as SnapshotSession gave it",
+        ));
+    };
+    let disagree = disagreements(info, snapshot.last_response.as_ref(), &decoded);
+    if !disagree.is_empty() {
+        return Err(Error::InvalidArgument(disagree));
     }
     Ok(decoded)
+}
+
+/// Every field of the description that is not what the state says: the
+/// state is what is restored, so an edited description would be ignored
+/// silently otherwise.
+fn disagreements(
+    info: &proto::SessionInfo,
+    last_response: Option<&proto::StepResponse>,
+    decoded: &SessionSnapshot,
+) -> Vec<FieldViolation> {
+    let actual = session_info(SessionSummary {
+        id: decoded.id.clone(),
+        kind: decoded.controller.kind(),
+        preset: decoded.preset.clone(),
+        config: decoded.controller.config(),
+        step_count: decoded.step_count,
+        last_sequence: decoded.last.as_ref().map_or(0, |r| r.sequence),
+        owner: decoded.owner.as_deref().map(Into::into),
+        state: decoded.state.clone(),
+    });
+    let mut disagree = Vec::new();
+    let mut check = |field: &str, stated: String, actual: String| {
+        if stated != actual {
+            disagree.push(FieldViolation::new(
+                format!("snapshot.session.{field}"),
+                format!(
+                    "says {}, but the state holds {}",
+                    echo(&stated),
+                    echo(&actual)
+                ),
+            ));
+        }
+    };
+    let kind_name = |k: i32| match kind_from_proto(k) {
+        Ok(kind) => kind.to_string(),
+        Err(_) => format!("unknown kind {k}"),
+    };
+    check("session_id", info.session_id.clone(), actual.session_id);
+    check("kind", kind_name(info.kind), kind_name(actual.kind));
+    check("preset", info.preset.clone(), actual.preset);
+    check(
+        "step_count",
+        info.step_count.to_string(),
+        actual.step_count.to_string(),
+    );
+    check(
+        "last_sequence",
+        info.last_sequence.to_string(),
+        actual.last_sequence.to_string(),
+    );
+    check("state", info.state.to_string(), actual.state.to_string());
+    check(
+        "state_reason",
+        info.state_reason.clone(),
+        actual.state_reason,
+    );
+    check("owner", info.owner.clone(), actual.owner);
+    // The stated configuration laid over the state's must change nothing: a
+    // description written before a field existed leaves it out, and agrees.
+    let held = decoded.controller.config();
+    let mut overlaid = held.clone();
+    if !overlay(&mut overlaid, info.config.as_ref()).is_empty() || overlaid != held {
+        disagree.push(FieldViolation::new(
+            "snapshot.session.config",
+            "is not the configuration the state holds",
+        ));
+    }
+    let answer = decoded
+        .last
+        .as_ref()
+        .map(|record| step_response(decoded.id.clone(), record));
+    if last_response != answer.as_ref() {
+        disagree.push(FieldViolation::new(
+            "snapshot.last_response",
+            match answer {
+                Some(_) => "is not the answer the state holds for its last sequence",
+                None => "must be unset: the state has not stepped",
+            },
+        ));
+    }
+    disagree
 }
