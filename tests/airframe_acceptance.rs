@@ -17,6 +17,8 @@
 //!   saturated <= 5% of steps, max error after 5 s <= 1.0 deg;
 //! - model = plant, with a gyro, the surfaces taking each command `LATENCY`
 //!   (two control periods) after its sample, the controller not told: the
+//!   lines of model = plant;
+//! - model = plant, with a gyro, at twice the control rate (200 Hz): the
 //!   lines of model = plant.
 //!
 //! Every case is printed with its numbers. The cases that do not meet a line
@@ -54,6 +56,9 @@ const SLOW_ERROR_DEG: f64 = 1.0;
 /// The latency of the latency cases, s: two control periods at 100 Hz, the
 /// RPC and a servo's dead time (docs/controller.md, "Latency").
 const LATENCY: f64 = 0.02;
+
+/// The control rate of the fast cases, Hz.
+const FAST_RATE_HZ: f64 = 200.0;
 
 /// The cases that miss a line, with why (see the module docs).
 const KNOWN: &[(&str, &str)] = &[
@@ -384,6 +389,32 @@ fn with_a_latency_and_a_gyro() {
             judge(
                 &mut verdicts,
                 format!("latency {LATENCY} s {name} {}", mode.name()),
+                &c,
+                misses,
+            );
+        }
+    }
+    compare_with_known(&verdicts);
+}
+
+#[test]
+fn at_twice_the_control_rate_with_a_gyro() {
+    // The lines of model = plant at 200 Hz: the noise rule's share is the
+    // one that reverses as often a second as at 100 Hz (docs/controller.md,
+    // rule 4), and the faster step leaves every loop more room.
+    let mut verdicts = Verdicts::new();
+    for name in FILES {
+        let a = airframe(name);
+        for mode in feasible_modes(&a, true) {
+            let s = Scenario {
+                control_rate_hz: FAST_RATE_HZ,
+                ..scenario(mode, true)
+            };
+            let c = fly(ControllerKind::Composite, &s, &a, &a);
+            let misses = told_itself_misses(&c, 0.5);
+            judge(
+                &mut verdicts,
+                format!("at {FAST_RATE_HZ} Hz {name} {}", mode.name()),
                 &c,
                 misses,
             );

@@ -251,3 +251,36 @@ fn a_latency_delays_the_surfaces_by_it_and_is_not_saturation() {
     .unwrap_err();
     assert!(err.to_string().contains("latency"), "{err}");
 }
+
+#[test]
+fn the_composite_is_told_the_sensors_noise_and_a_noisier_gyro_does_not_chatter() {
+    let paper = Scenario::paper();
+    let aerosonde = Airframe::aerosonde();
+    let told = |s: &Scenario| {
+        let mut config = preset(ControllerKind::Composite, "default").unwrap();
+        sim::configure_for(s, &aerosonde, &mut config).unwrap();
+        config
+    };
+    let skyhold_control::ControllerConfig::Composite(c) = told(&paper) else {
+        panic!("a composite preset")
+    };
+    // The paper's noise is the preset's: the same configuration, to the bit.
+    let skyhold_control::ControllerConfig::Composite(p) =
+        preset(ControllerKind::Composite, "default").unwrap()
+    else {
+        panic!("a composite preset")
+    };
+    assert_eq!(c.bandwidths.attitude_noise, p.bandwidths.attitude_noise);
+    assert_eq!(c.bandwidths.gyro_noise, p.bandwidths.gyro_noise);
+    let mut noisy = Scenario::paper();
+    noisy.noise.gyro = 2.5 * paper.noise.gyro;
+    let config = told(&noisy);
+    let skyhold_control::ControllerConfig::Composite(n) = &config else {
+        panic!("a composite preset")
+    };
+    assert_eq!(n.bandwidths.gyro_noise, noisy.noise.gyro);
+    for seed in 1..=2 {
+        let s = sim::run(&noisy, &config, &aerosonde, seed).unwrap().summary;
+        assert!(!s.chattering && !s.lost_control, "seed {seed}: {s:?}");
+    }
+}

@@ -207,13 +207,17 @@ fn announce(
     }
 }
 
+/// How long the process waits, after every session is committed, for
+/// blocking work that no request awaits any more.
+const SHUTDOWN_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(1);
+
 pub fn run(args: ServeArgs) -> CliResult {
     let options = args.resolve()?;
     init_logging(options.log_format, options.log_level.as_deref())?;
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()?;
-    runtime.block_on(async {
+    let served = runtime.block_on(async {
         let bind = |addr: SocketAddr, what: &'static str| async move {
             tokio::net::TcpListener::bind(addr)
                 .await
@@ -240,7 +244,12 @@ pub fn run(args: ServeArgs) -> CliResult {
             .map_err(|e| e as Box<dyn std::error::Error>)?;
         tracing::info!("stopped");
         Ok::<_, Box<dyn std::error::Error>>(())
-    })?;
+    });
+    // Every session is committed once `serve` returns; blocking work still
+    // running then has no one waiting for it, and dropping the runtime
+    // would wait for it without bound, past the engines' stop timeout.
+    runtime.shutdown_timeout(SHUTDOWN_TIMEOUT);
+    served?;
     Ok(std::process::ExitCode::SUCCESS)
 }
 
