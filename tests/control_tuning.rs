@@ -233,6 +233,17 @@ fn breaking_a_rule_is_rejected_with_the_loop_named() {
     );
     assert!(err.to_string().contains("per-step loop gain"), "{err}");
 
+    // A huge one is repeated in exponent form, not in its 301 digits.
+    let mut c = composite_for(&AirframeModel::aerosonde());
+    c.bandwidths.attitude.roll = 1e300;
+    let err = ControllerConfig::Composite(c)
+        .derive_gains(None)
+        .unwrap_err();
+    assert!(
+        err.to_string().contains("(1e300 rad/s)") && err.to_string().len() < 400,
+        "{err}"
+    );
+
     // A bandwidth that is not a number.
     let mut c = composite_for(&AirframeModel::aerosonde());
     c.bandwidths.output.roll = f64::NAN;

@@ -11,7 +11,7 @@ use super::{
 };
 use crate::airframe_model::NaturalDynamics;
 use crate::config::{Axes, CompositeConfig};
-use crate::error::{Error, FieldViolation, Result, join_path};
+use crate::error::{Error, FieldViolation, Result, join_path, number};
 
 const AXES: [&str; 3] = ["roll", "pitch", "yaw"];
 
@@ -47,10 +47,14 @@ fn ratio_violations(
             v.push(FieldViolation::new(
                 join_path(prefix, &format!("rate.{axis}")),
                 format!(
-                    "the rate loop ({r} rad/s) at the weakest authority the model error allows \
-                     ({r} / {model_error} = {:.3} rad/s) must be at least {RATE_OVER_ATTITUDE} times \
-                     the attitude loop ({a} rad/s)",
-                    r / model_error
+                    "the rate loop ({} rad/s) at the weakest authority the model error allows \
+                     ({} / {} = {:.3} rad/s) must be at least {RATE_OVER_ATTITUDE} times \
+                     the attitude loop ({} rad/s)",
+                    number(r),
+                    number(r),
+                    number(model_error),
+                    r / model_error,
+                    number(a)
                 ),
             ));
         }
@@ -61,9 +65,12 @@ fn ratio_violations(
                 v.push(FieldViolation::new(
                     join_path(prefix, &format!("{name}.{axis}")),
                     format!(
-                        "per-step loop gain {model_error} x {k} rad/s x {period} s = {g:.3} exceeds \
+                        "per-step loop gain {} x {} rad/s x {} s = {g:.3} exceeds \
                          {MAX_STEP_GAIN} (stable below 2) at the largest G error; lower it or \
-                         raise the control rate"
+                         raise the control rate",
+                        number(model_error),
+                        number(k),
+                        number(period)
                     ),
                 ));
             }
@@ -90,7 +97,7 @@ fn check_requested_rules(cfg: &CompositeConfig) -> Vec<FieldViolation> {
     if !(b.model_error.is_finite() && b.model_error >= 1.0) {
         v.push(FieldViolation::new(
             "bandwidths.model_error",
-            format!("must be finite and >= 1, got {}", b.model_error),
+            format!("must be finite and >= 1, got {}", number(b.model_error)),
         ));
         return v;
     }
@@ -101,7 +108,7 @@ fn check_requested_rules(cfg: &CompositeConfig) -> Vec<FieldViolation> {
         if !(x.is_finite() && x >= 0.0) {
             v.push(FieldViolation::new(
                 name,
-                format!("must be finite and >= 0, got {x}"),
+                format!("must be finite and >= 0, got {}", number(x)),
             ));
         }
     }
@@ -592,7 +599,7 @@ fn check_composite_requested(cfg: &CompositeConfig) -> Vec<FieldViolation> {
             if !(x.is_finite() && x > 0.0) {
                 v.push(FieldViolation::new(
                     format!("bandwidths.{name}.{axis}"),
-                    format!("must be finite and > 0 rad/s, got {x}"),
+                    format!("must be finite and > 0 rad/s, got {}", number(x)),
                 ));
             }
         }
@@ -604,7 +611,7 @@ fn check_composite_requested(cfg: &CompositeConfig) -> Vec<FieldViolation> {
         if !(z.is_finite() && z > 0.0) {
             v.push(FieldViolation::new(
                 format!("bandwidths.{name}"),
-                format!("must be finite and > 0, got {z}"),
+                format!("must be finite and > 0, got {}", number(z)),
             ));
         }
     }
@@ -620,7 +627,11 @@ fn check_composite_requested(cfg: &CompositeConfig) -> Vec<FieldViolation> {
             if faster < r {
                 v.push(FieldViolation::new(
                     format!("bandwidths.{name}.{axis}"),
-                    format!("{faster} rad/s must be at least the rate loop's {r} rad/s"),
+                    format!(
+                        "{} rad/s must be at least the rate loop's {} rad/s",
+                        number(faster),
+                        number(r)
+                    ),
                 ));
             }
         }

@@ -17,7 +17,7 @@
 
 use super::{MAX_STEP_GAIN, RATE_OVER_ATTITUDE};
 use crate::config::{Axes, IndiConfig};
-use crate::error::{Error, FieldViolation, Result, join_path};
+use crate::error::{Error, FieldViolation, Result, join_path, number};
 use crate::violations::Violations;
 
 const AXES: [&str; 3] = ["roll", "pitch", "yaw"];
@@ -75,7 +75,7 @@ fn requested(cfg: &IndiConfig) -> Vec<FieldViolation> {
     if !(b.model_error.is_finite() && b.model_error >= 1.0) {
         return vec![FieldViolation::new(
             "bandwidths.model_error",
-            format!("must be finite and >= 1, got {}", b.model_error),
+            format!("must be finite and >= 1, got {}", number(b.model_error)),
         )];
     }
     let mut checks = Violations::new();
@@ -145,7 +145,7 @@ pub fn derive_indi(cfg: &mut IndiConfig) -> Result<()> {
     if !(cfg.control_period.is_finite() && cfg.control_period > 0.0) {
         return Err(Error::invalid(
             "control_period",
-            format!("must be > 0, got {}", cfg.control_period),
+            format!("must be > 0, got {}", number(cfg.control_period)),
         ));
     }
     let b = cfg.bandwidths;
