@@ -5,7 +5,7 @@
 
 use skyhold_control::{
     AirframeModel, Axes, AxisLoop, CompositeConfig, Controller, ControllerConfig, ControllerKind,
-    Error, MAX_STEP_GAIN, MIN_AIRSPEED_SCALE, NOISE_SHARE, RATE_OVER_ATTITUDE, REVERSAL_THRESHOLD,
+    Error, MAX_STEP_GAIN, MIN_AIRSPEED_SCALE, RATE_OVER_ATTITUDE, REVERSAL_THRESHOLD, noise_share,
     preset,
 };
 use skyhold_sim::{Airframe, AirframeFile};
@@ -148,7 +148,7 @@ fn below_the_trim_airspeed_the_loops_slow_so_the_noise_on_the_surfaces_stays_in_
             s.elevator.max - s.elevator.min,
             s.rudder.max - s.rudder.min,
         ]
-        .map(|travel| travel * REVERSAL_THRESHOLD * NOISE_SHARE);
+        .map(|travel| travel * REVERSAL_THRESHOLD * noise_share(c.control_period));
         let at_trim = surface_noise(&c, 1.0);
         let mut fixed = c;
         fixed.tracking.airspeed_exponent = Axes::splat(0.0);
@@ -298,17 +298,20 @@ fn a_vehicle_the_derivation_cannot_serve_is_refused_naming_what_is_wrong() {
             ControllerConfig::Composite(c) => {
                 c.control_period = 0.0;
                 c.surfaces.elevator.min = f64::NAN;
+                c.max_dt = -1.0;
             }
             ControllerConfig::Backstepping(c) => {
                 c.control_period = 0.0;
                 c.surfaces.elevator.min = f64::NAN;
+                c.max_dt = -1.0;
             }
             _ => unreachable!("two kinds"),
         }
+        // Every one of them at once, as validation names them.
         let err = derived(no_period, None).unwrap_err();
         assert_eq!(
             fields(err),
-            ["surfaces.elevator.min", "control_period"],
+            ["surfaces.elevator.min", "max_dt", "control_period"],
             "{kind}"
         );
 

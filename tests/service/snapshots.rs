@@ -233,3 +233,27 @@ async fn bad_snapshots_are_invalid_argument_naming_the_field_and_change_nothing(
         (ControllerKind::Composite, 10)
     );
 }
+
+#[tokio::test]
+async fn a_description_that_sets_a_field_since_retired_still_agrees() {
+    // A snapshot taken before `yaw_time_constant` was retired still carries
+    // it in its description: the state is the same, so it restores.
+    let server = TestServer::start().await;
+    let mut client = server.client().await;
+    create(&mut client, "old", ControllerKind::Cascade).await;
+    client.step(step_request("old", 1)).await.unwrap();
+    let mut old = snapshot(&mut client, "old").await;
+    let config = old.session.as_mut().unwrap().config.as_mut().unwrap();
+    let Some(proto::controller_config::Kind::Cascade(c)) = config.kind.as_mut() else {
+        panic!("a cascade configuration: {config:?}")
+    };
+    #[allow(deprecated)]
+    {
+        c.yaw_time_constant = Some(2.0);
+    }
+    client
+        .restore_session(restore(old, "restored", false))
+        .await
+        .unwrap();
+    assert_eq!(session_info(&mut client, "restored").await.last_sequence, 1);
+}

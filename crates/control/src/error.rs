@@ -41,9 +41,6 @@ pub fn join_path(prefix: &str, name: &str) -> String {
 /// Most characters of a caller's value that an error message repeats.
 pub const MAX_ECHO_CHARS: usize = 64;
 
-/// `text` as an error message repeats it: quoted, and cut to
-/// `MAX_ECHO_CHARS` characters (with `...` and the full length) so that a
-/// huge value cannot make the error itself too large to deliver.
 /// A number as an error message repeats it: as written when short, in
 /// exponent form when its digits would run long (`1e300`, not 301 digits).
 pub fn number(v: f64) -> String {
@@ -55,6 +52,9 @@ pub fn number(v: f64) -> String {
     }
 }
 
+/// `text` as an error message repeats it: quoted, and cut to
+/// `MAX_ECHO_CHARS` characters (with `...` and the full length) so that a
+/// huge value cannot make the error itself too large to deliver.
 pub fn echo(text: &str) -> String {
     match text.char_indices().nth(MAX_ECHO_CHARS) {
         None => format!("{text:?}"),

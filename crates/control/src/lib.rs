@@ -36,6 +36,7 @@ mod step;
 mod symmetric;
 mod tuning;
 mod validate;
+pub use validate::dt_violation;
 mod vehicle;
 mod violations;
 mod yaw_reference;

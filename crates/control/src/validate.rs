@@ -49,24 +49,25 @@ impl Checker {
     }
 }
 
-/// The fields the gain derivation reads (`tuning`), checked before it runs:
-/// it has no meaning, and no bound on its work, for a surface without
-/// travel, a period that is not one or a model that is not finite.
-pub(crate) fn derivation_inputs(
-    surfaces: &SurfaceLimits,
-    control_period: f64,
-    nominal: &EffectivenessMatrix,
-    trim_airspeed: f64,
-) -> Vec<FieldViolation> {
+/// Every violation of a composite configuration's own fields, without the
+/// rules on derived gains: what the gain derivation checks before it runs
+/// (it has no meaning, and no bound on its work, for a surface without
+/// travel, a period that is not one or a model that is not finite), so that
+/// a refusal still names every mistake at once.
+pub(crate) fn composite_fields(cfg: &CompositeConfig) -> Vec<FieldViolation> {
     let mut c = Checker::default();
-    c.surfaces("surfaces", surfaces);
-    c.positive("control_period", control_period);
-    c.effectiveness("effectiveness.nominal", nominal);
-    c.positive("effectiveness.trim_airspeed", trim_airspeed);
+    composite_own(&mut c, cfg);
     c.into_vec()
 }
 
 fn composite(c: &mut Checker, cfg: &CompositeConfig) {
+    composite_own(c, cfg);
+    if cfg.bandwidths.enabled && c.is_empty() {
+        c.extend(crate::tuning::check_composite(cfg));
+    }
+}
+
+fn composite_own(c: &mut Checker, cfg: &CompositeConfig) {
     c.surfaces("surfaces", &cfg.surfaces);
     for (name, r) in [
         ("roll", &cfg.sensor_range.roll),
@@ -152,7 +153,7 @@ fn composite(c: &mut Checker, cfg: &CompositeConfig) {
         &cfg.tracking.no_gyro_speed,
         |c, path, v| {
             if !(v.is_finite() && v > 0.0 && v <= 1.0) {
-                c.fail(path, format!("must be in (0, 1], got {v}"));
+                c.fail(path, format!("must be in (0, 1], got {}", number(v)));
             }
         },
     );
@@ -182,7 +183,7 @@ fn composite(c: &mut Checker, cfg: &CompositeConfig) {
             "effectiveness.min_singular",
             format!(
                 "must be in (0, 1] so the nominal is admissible, got {}",
-                e.min_singular
+                number(e.min_singular)
             ),
         );
     }
@@ -193,19 +194,19 @@ fn composite(c: &mut Checker, cfg: &CompositeConfig) {
                 "effectiveness.min_scale",
                 format!(
                     "must be <= 1 so the nominal matrix is admissible, got {}",
-                    e.min_scale
+                    number(e.min_scale)
                 ),
             );
         }
         if e.max_scale < 1.0 || e.max_scale <= e.min_scale {
             c.fail(
                 "effectiveness.max_scale",
-                format!("must be >= 1 and exceed min_scale, got {}", e.max_scale),
+                format!(
+                    "must be >= 1 and exceed min_scale, got {}",
+                    number(e.max_scale)
+                ),
             );
         }
-    }
-    if cfg.bandwidths.enabled && c.is_empty() {
-        c.extend(crate::tuning::check_composite(cfg));
     }
 }
 
@@ -247,21 +248,21 @@ fn cascade(c: &mut Checker, cfg: &CascadeConfig) {
     );
     c.axes("control_signs", &cfg.control_signs, |c, path, v| {
         if v != 1.0 && v != -1.0 {
-            c.fail(path, format!("must be 1 or -1, got {v}"));
+            c.fail(path, format!("must be 1 or -1, got {}", number(v)));
         }
     });
     c.non_negative("heading_time_constant", cfg.heading_time_constant);
     if !(cfg.max_bank > 0.0 && cfg.max_bank < std::f64::consts::FRAC_PI_2) {
         c.fail(
             "max_bank",
-            format!("must be in (0, pi/2) rad, got {}", cfg.max_bank),
+            format!("must be in (0, pi/2) rad, got {}", number(cfg.max_bank)),
         );
     }
     // The trim airspeed lies inside its own band.
     if !(cfg.min_airspeed_ratio > 0.0 && cfg.min_airspeed_ratio <= 1.0) {
         c.fail(
             "min_airspeed_ratio",
-            format!("must be in (0, 1], got {}", cfg.min_airspeed_ratio),
+            format!("must be in (0, 1], got {}", number(cfg.min_airspeed_ratio)),
         );
     }
     if !(cfg.max_airspeed_ratio >= 1.0 && cfg.max_airspeed_ratio.is_finite()) {
@@ -269,7 +270,7 @@ fn cascade(c: &mut Checker, cfg: &CascadeConfig) {
             "max_airspeed_ratio",
             format!(
                 "must be finite and at least 1, got {}",
-                cfg.max_airspeed_ratio
+                number(cfg.max_airspeed_ratio)
             ),
         );
     }
@@ -355,16 +356,24 @@ const GYRO_REQUIRED: &str = "required: INDI takes its angular acceleration from 
 const ANGLES: [&str; 3] = ["roll", "pitch", "yaw"];
 const RATES: [&str; 3] = ["p", "q", "r"];
 
+/// The time step's rule: finite, positive and, where the session is known,
+/// at most its largest accepted step.
+pub fn dt_violation(dt: f64, max_dt: Option<f64>) -> Option<FieldViolation> {
+    let ok = dt.is_finite() && dt > 0.0 && max_dt.is_none_or(|max| dt <= max);
+    (!ok).then(|| {
+        let range = match max_dt {
+            Some(max) => format!("in (0, {max}] s"),
+            None => "finite and > 0 s".to_owned(),
+        };
+        FieldViolation::new("dt", format!("must be {range}, got {}", number(dt)))
+    })
+}
+
 /// Checks a step input against the largest accepted time step and, for a
 /// kind that needs one, the presence of gyro rates.
 pub fn validate_input(input: &StepInput, max_dt: f64, requires_gyro: bool) -> Result<()> {
     let mut c = Checker::default();
-    if !input.dt.is_finite() || input.dt <= 0.0 || input.dt > max_dt {
-        c.fail(
-            "dt",
-            format!("must be in (0, {max_dt}] s, got {}", number(input.dt)),
-        );
-    }
+    c.extend(dt_violation(input.dt, Some(max_dt)));
     vector(&mut c, "attitude", ANGLES, &input.attitude);
     match &input.gyro {
         Some(g) => vector(&mut c, "gyro", RATES, g),

@@ -57,6 +57,12 @@ impl ControllerConfig {
         match self {
             ControllerConfig::Composite(c) => derive_composite(c, natural),
             ControllerConfig::Backstepping(c) => {
+                // Every mistake of its own fields at once, before the
+                // derivation reads them.
+                let own = ControllerConfig::Backstepping(*c).validate();
+                if !own.is_empty() {
+                    return Err(Error::InvalidArgument(own));
+                }
                 let mut composite = composite_default();
                 composite.surfaces = c.surfaces;
                 composite.effectiveness.nominal = c.effectiveness;

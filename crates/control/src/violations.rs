@@ -83,7 +83,7 @@ impl Violations {
         if ok && r.min >= r.max {
             self.fail(
                 join_path(prefix, "max"),
-                format!("must exceed min ({} >= {})", r.min, r.max),
+                format!("must exceed min ({} >= {})", number(r.min), number(r.max)),
             );
             return false;
         }
@@ -104,7 +104,8 @@ impl Violations {
                     path,
                     format!(
                         "must contain zero deflection strictly inside, got [{}, {}]",
-                        r.min, r.max
+                        number(r.min),
+                        number(r.max)
                     ),
                 );
             }

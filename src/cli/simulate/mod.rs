@@ -161,7 +161,8 @@ pub fn scenario_from(args: &SimulateArgs) -> skyhold_control::Result<Scenario> {
 }
 
 /// The configuration flown for `kind`: its preset, told the controllers'
-/// model of the vehicle, the scenario's control rate, yaw mode and sensor range.
+/// model of the vehicle, the scenario's control rate, yaw mode, sensor range
+/// and sensor noise (`skyhold_sim::configure_for`).
 pub fn config_for(
     kind: ControllerKind,
     composite_preset: &str,

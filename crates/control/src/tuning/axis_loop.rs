@@ -45,9 +45,9 @@ const X1: usize = 0;
 const X2: usize = 1;
 const VF: usize = 6;
 
-/// Iterations the eigenvalues of M may take: a converging 12x12 takes some
-/// tens.
-const SCHUR_ITERATIONS: usize = 10_000;
+/// Iterations the eigenvalues of M may take: LAPACK's 30 per eigenvalue (a
+/// converging 12x12 takes some tens in all).
+const SCHUR_ITERATIONS: usize = 30 * N;
 
 /// One axis of the loop: the controller's gains on a step with or without
 /// gyro rates, the control period, and the plant it flies.

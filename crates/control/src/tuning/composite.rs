@@ -171,13 +171,22 @@ fn blended(blend: f64) -> (f64, f64, f64) {
     (1.0 - 0.75 * blend, 1.0 + blend, 1.0 + 2.0 * blend)
 }
 
+/// The speed an axis that is robust at none was tried at, as a share of
+/// its requested bandwidths, and whether the noise (not the per-step
+/// limit of the control rate) set it.
+#[derive(Debug, Clone, Copy)]
+struct Slowed {
+    speed: f64,
+    by_noise: bool,
+}
+
 /// Blends tried in turn when an axis is not robust at any speed the noise allows.
 const BLENDS: [f64; 5] = [0.0, 0.25, 0.5, 0.75, 1.0];
 
 /// For every axis the fastest speed within the per-step limit and the noise
 /// budget, and the first blend at which the loop is then robust (at that
 /// speed or down to a quarter of it); for an axis where none is, the speed
-/// the limits allowed at the last blend.
+/// the limits allowed at the last blend, and which limit set it.
 fn solve(
     start: [f64; 3],
     g_inv: &Matrix3<f64>,
@@ -185,14 +194,14 @@ fn solve(
     noise: impl Fn(usize, f64, f64) -> f64,
     step_limit: impl Fn(usize, f64) -> f64,
     robust: impl Fn(usize, f64, f64) -> bool,
-) -> [std::result::Result<(f64, f64), f64>; 3] {
+) -> [std::result::Result<(f64, f64), Slowed>; 3] {
     let mut blend = [0usize; 3];
     loop {
-        let mut speed = start;
-        for (i, s) in speed.iter_mut().enumerate() {
+        let mut stepped = start;
+        for (i, s) in stepped.iter_mut().enumerate() {
             *s = s.min(step_limit(i, BLENDS[blend[i]]));
         }
-        let speed = noise_limited(speed, g_inv, budget, |i, s| noise(i, s, BLENDS[blend[i]]));
+        let speed = noise_limited(stepped, g_inv, budget, |i, s| noise(i, s, BLENDS[blend[i]]));
         let found: [Option<f64>; 3] =
             std::array::from_fn(|i| robust_speed(speed[i], |s| robust(i, s, BLENDS[blend[i]])));
         let mut retry = false;
@@ -204,7 +213,10 @@ fn solve(
         }
         if !retry {
             return std::array::from_fn(|i| {
-                found[i].map(|s| (s, BLENDS[blend[i]])).ok_or(speed[i])
+                found[i].map(|s| (s, BLENDS[blend[i]])).ok_or(Slowed {
+                    speed: speed[i],
+                    by_noise: speed[i] < stepped[i],
+                })
             });
         }
     }
@@ -304,9 +316,8 @@ fn robust_speed(start: f64, robust: impl Fn(f64) -> bool) -> Option<f64> {
 /// is reported as slowed by the noise, not as a loop to retune.
 const NOISE_BOUND_SPEED: f64 = 0.05;
 
-/// An axis no speed and blend makes robust; `speed` is the share of its
-/// requested bandwidths the noise and the control rate allowed.
-fn not_robust(axis: usize, mode: &str, model_error: f64, speed: f64) -> FieldViolation {
+/// An axis no speed and blend makes robust, slowed to `slowed`.
+fn not_robust(axis: usize, mode: &str, model_error: f64, slowed: Slowed) -> FieldViolation {
     let (name, without) = (
         AXES[axis],
         if mode.is_empty() {
@@ -315,19 +326,26 @@ fn not_robust(axis: usize, mode: &str, model_error: f64, speed: f64) -> FieldVio
             " without a gyro"
         },
     );
-    let description = if speed < NOISE_BOUND_SPEED {
+    let (speed, error) = (slowed.speed, number(model_error));
+    let description = if speed < NOISE_BOUND_SPEED && slowed.by_noise {
         format!(
             "the stated sensor noise, through G^-1 onto surfaces that reverse at \
              {REVERSAL_THRESHOLD} of their travel, allows the {name} loops{without} only \
              {speed:.1e} of their bandwidths, too slow to keep every mode decaying for a G \
-             error up to {model_error}x: the vehicle's authority about this axis, its surfaces' \
+             error up to {error}x: the vehicle's authority about this axis, its surfaces' \
              travel or the stated noise (bandwidths.attitude_noise, bandwidths.gyro_noise) \
              leaves the loop no room"
+        )
+    } else if speed < NOISE_BOUND_SPEED {
+        format!(
+            "the control rate allows the {name} loops{without} only {speed:.1e} of their \
+             bandwidths (the per-step limit), too slow to keep every mode decaying for a G \
+             error up to {error}x: raise the control rate"
         )
     } else {
         format!(
             "the {name} loops{without} do not keep every mode decaying (damping >= \
-             {MIN_DAMPING}) for a G error up to {model_error}x at any speed the noise and the \
+             {MIN_DAMPING}) for a G error up to {error}x at any speed the noise and the \
              control rate allow (at most {speed:.2} of the requested bandwidths): lower the \
              disturbance observer, gyro or output bandwidths relative to the rate loop"
         )
@@ -442,12 +460,7 @@ pub fn derive_composite(
     if !cfg.bandwidths.enabled {
         return Ok(());
     }
-    let mut violations = crate::validate::derivation_inputs(
-        &cfg.surfaces,
-        cfg.control_period,
-        &cfg.effectiveness.nominal,
-        cfg.effectiveness.trim_airspeed,
-    );
+    let mut violations = crate::validate::composite_fields(cfg);
     if violations.is_empty() {
         violations = check_composite_requested(cfg);
     }
@@ -490,8 +503,8 @@ pub fn derive_composite(
     );
     let mut violations = Vec::new();
     let with: [(f64, f64); 3] = std::array::from_fn(|i| {
-        with[i].unwrap_or_else(|speed| {
-            violations.push(not_robust(i, "", e, speed));
+        with[i].unwrap_or_else(|slowed| {
+            violations.push(not_robust(i, "", e, slowed));
             (1.0, 0.0)
         })
     });
@@ -510,8 +523,8 @@ pub fn derive_composite(
         |i, s, l| robust(&axis_loop(&b, t, i, s, l, false, 1.0), e, &[(0.0, 0.0)]),
     );
     let without: [(f64, f64); 3] = std::array::from_fn(|i| {
-        without[i].unwrap_or_else(|speed| {
-            violations.push(not_robust(i, "_no_gyro", e, speed));
+        without[i].unwrap_or_else(|slowed| {
+            violations.push(not_robust(i, "_no_gyro", e, slowed));
             (1.0, 0.0)
         })
     });

@@ -60,8 +60,9 @@ pub const MAX_STEP_GAIN: f64 = 1.5;
 /// The rate loop's bandwidth at the weakest authority over the attitude loop's.
 pub const RATE_OVER_ATTITUDE: f64 = 2.0;
 /// The noise-driven command step (one standard deviation) as a share of the
-/// reversal threshold at 100 Hz (`noise_share` gives it at other rates). Measured on the simulator (paper scenario, 8 seeds,
-/// worst surface): at the nominal G 0.5 gave 2.5 reversals/s and 0.6 gave
+/// reversal threshold at 100 Hz (`noise_share` gives it at other rates).
+/// Measured on the simulator (paper scenario, 8 seeds, worst surface): at
+/// the nominal G 0.5 gave 2.5 reversals/s and 0.6 gave
 /// 5.9 (the flag is at 5); but G_hat adapts, and a true authority a third
 /// of the nominal triples the surfaces' share of the same noise once it is
 /// learnt (0.45 then gave 8.7 on the heavy Aerosonde told the Aerosonde).

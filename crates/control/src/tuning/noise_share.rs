@@ -16,16 +16,19 @@ use super::NOISE_SHARE;
 /// The control period `NOISE_SHARE` was measured at, s.
 pub const NOISE_SHARE_PERIOD: f64 = 0.01;
 
-/// The noise share at the control period `period` (s): `NOISE_SHARE` at
-/// 100 Hz exactly, less at faster rates, more at slower ones.
+/// The noise share at the control period `period` (s, finite and > 0: the
+/// derivation calls it after validating the period): `NOISE_SHARE` at 100
+/// Hz exactly, less at faster rates, more at slower ones, at most 1.
 pub fn noise_share(period: f64) -> f64 {
+    debug_assert!(period.is_finite() && period > 0.0, "period {period}");
     // One-sided tail `Phi(-z)`; the two sides' factor 2 cancels.
     let tail = |z: f64| 0.5 * libm::erfc(z / std::f64::consts::SQRT_2);
     let z_ref = 1.0 / NOISE_SHARE;
     let target = tail(z_ref) * period / NOISE_SHARE_PERIOD;
     // Newton on the tail from the reference point: the tail is convex and
-    // falling there, so the steps are monotone, and at the reference period
-    // the first step is exactly zero.
+    // falling, so from a slower rate's first step (which overshoots below
+    // the root) the steps climb to it, from a faster rate's they descend;
+    // at the reference period the first step is exactly zero.
     let mut z = z_ref;
     for _ in 0..50 {
         let density = (-0.5 * z * z).exp() / (2.0 * std::f64::consts::PI).sqrt();
@@ -33,8 +36,8 @@ pub fn noise_share(period: f64) -> f64 {
         if step == 0.0 || !step.is_finite() {
             break;
         }
-        // A probability past 1/2 has no positive z: the noise then needs no
-        // more room than a share of 1 (a step of one threshold).
+        // Slower than about 1.3 Hz the share would pass 1 (a step's spread
+        // of a whole threshold): it is held there.
         z = (z + step).max(1.0);
         if step.abs() < 1e-12 * z {
             break;

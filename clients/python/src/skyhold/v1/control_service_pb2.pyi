@@ -856,12 +856,15 @@ class SessionSnapshot(_message.Message):
     """
     @_builtins.property
     def session(self) -> Global___SessionInfo:
-        """What GetSession said of the session when it was taken."""
+        """What GetSession said of the session when it was taken. Required, and
+        every field must say what `state` holds (a configuration field left
+        out agrees): the state is what is restored.
+        """
 
     @_builtins.property
     def last_response(self) -> Global___StepResponse:
         """The answer to `session.last_sequence`, which a retry of it gets again;
-        unset before the first step.
+        unset before the first step. Must be the state's cached answer.
         """
 
     def __init__(

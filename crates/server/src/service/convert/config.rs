@@ -305,7 +305,7 @@ pub fn kind_to_proto(kind: ControllerKind) -> proto::ControllerKind {
 }
 
 /// The kind a proto configuration is written for.
-fn proto_kind(config: &ProtoKind) -> ControllerKind {
+pub(super) fn proto_kind(config: &ProtoKind) -> ControllerKind {
     match config {
         ProtoKind::Composite(_) => ControllerKind::Composite,
         ProtoKind::Backstepping(_) => ControllerKind::Backstepping,

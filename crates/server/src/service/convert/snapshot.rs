@@ -5,7 +5,7 @@
 use skyhold_control::echo;
 use skyhold_proto as proto;
 
-use super::config::{kind_from_proto, overlay};
+use super::config::{kind_from_proto, overlay, proto_kind};
 use super::session::session_info;
 use super::step::step_response;
 use crate::error::{Error, FieldViolation, Result};
@@ -111,7 +111,11 @@ fn disagreements(
         info.last_sequence.to_string(),
         actual.last_sequence.to_string(),
     );
-    check("state", info.state.to_string(), actual.state.to_string());
+    let state_name = |s: i32| match proto::SessionState::try_from(s) {
+        Ok(state) => state.as_str_name().to_owned(),
+        Err(_) => format!("unknown state {s}"),
+    };
+    check("state", state_name(info.state), state_name(actual.state));
     check(
         "state_reason",
         info.state_reason.clone(),
@@ -119,10 +123,18 @@ fn disagreements(
     );
     check("owner", info.owner.clone(), actual.owner);
     // The stated configuration laid over the state's must change nothing: a
-    // description written before a field existed leaves it out, and agrees.
+    // description written before a field existed leaves it out, and one
+    // written before a field was retired may still set it; both agree.
     let held = decoded.controller.config();
     let mut overlaid = held.clone();
-    if !overlay(&mut overlaid, info.config.as_ref()).is_empty() || overlaid != held {
+    // (What today's contract refuses of it is not a disagreement.)
+    let _ = overlay(&mut overlaid, info.config.as_ref());
+    let stated_kind = info
+        .config
+        .as_ref()
+        .and_then(|c| c.kind.as_ref())
+        .map(proto_kind);
+    if stated_kind.is_some_and(|k| k != held.kind()) || overlaid != held {
         disagree.push(FieldViolation::new(
             "snapshot.session.config",
             "is not the configuration the state holds",

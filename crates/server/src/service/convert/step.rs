@@ -83,14 +83,9 @@ pub fn step_input(req: &proto::StepRequest) -> Result<StepInput, Error> {
             if req.reference.is_none() {
                 violations.push(FieldViolation::new("reference", "required"));
             }
-            // Every mistake at once: the time step's own rule holds whatever
-            // the session (its upper bound is the session's, checked later).
-            if !(req.dt.is_finite() && req.dt > 0.0) {
-                violations.push(FieldViolation::new(
-                    "dt",
-                    format!("must be > 0 s, got {}", skyhold_control::number(req.dt)),
-                ));
-            }
+            // The time step's rule too, as far as it holds whatever the
+            // session (its upper bound is the session's, not known here).
+            violations.extend(skyhold_control::dt_violation(req.dt, None));
             Err(Error::InvalidArgument(violations))
         }
     }
