@@ -257,25 +257,37 @@ fn feasible(airframe: &Airframe, scenario: impl Fn(YawMode) -> Scenario) -> Vec<
         .collect()
 }
 
-#[test]
-fn model_equals_plant_with_a_gyro() {
+/// Every file told itself with a gyro, in each yaw mode its surfaces can
+/// hold, on `vary` of the paper scenario, held to the lines of model =
+/// plant; each case named `label`, the file and the mode.
+fn told_itself_with_a_gyro(label: &str, vary: impl Fn(Scenario) -> Scenario) {
     let mut verdicts = Verdicts::new();
     for name in FILES {
         let a = airframe(name);
         let modes = feasible_modes(&a, true);
         assert!(!modes.is_empty(), "{name}: no yaw mode is feasible");
         for mode in modes {
-            let c = fly(ControllerKind::Composite, &scenario(mode, true), &a, &a);
+            let c = fly(
+                ControllerKind::Composite,
+                &vary(scenario(mode, true)),
+                &a,
+                &a,
+            );
             let misses = told_itself_misses(&c, 0.5);
             judge(
                 &mut verdicts,
-                format!("model = plant {name} {}", mode.name()),
+                format!("{label} {name} {}", mode.name()),
                 &c,
                 misses,
             );
         }
     }
     compare_with_known(&verdicts);
+}
+
+#[test]
+fn model_equals_plant_with_a_gyro() {
+    told_itself_with_a_gyro("model = plant", |s| s);
 }
 
 #[test]
@@ -376,25 +388,10 @@ fn below_the_trim_airspeed_with_a_gyro() {
 
 #[test]
 fn with_a_latency_and_a_gyro() {
-    let mut verdicts = Verdicts::new();
-    for name in FILES {
-        let a = airframe(name);
-        for mode in feasible_modes(&a, true) {
-            let s = Scenario {
-                latency: LATENCY,
-                ..scenario(mode, true)
-            };
-            let c = fly(ControllerKind::Composite, &s, &a, &a);
-            let misses = told_itself_misses(&c, 0.5);
-            judge(
-                &mut verdicts,
-                format!("latency {LATENCY} s {name} {}", mode.name()),
-                &c,
-                misses,
-            );
-        }
-    }
-    compare_with_known(&verdicts);
+    told_itself_with_a_gyro(&format!("latency {LATENCY} s"), |s| Scenario {
+        latency: LATENCY,
+        ..s
+    });
 }
 
 #[test]
@@ -402,23 +399,8 @@ fn at_twice_the_control_rate_with_a_gyro() {
     // The lines of model = plant at 200 Hz: the noise rule's share is the
     // one that reverses as often a second as at 100 Hz (docs/controller.md,
     // rule 4), and the faster step leaves every loop more room.
-    let mut verdicts = Verdicts::new();
-    for name in FILES {
-        let a = airframe(name);
-        for mode in feasible_modes(&a, true) {
-            let s = Scenario {
-                control_rate_hz: FAST_RATE_HZ,
-                ..scenario(mode, true)
-            };
-            let c = fly(ControllerKind::Composite, &s, &a, &a);
-            let misses = told_itself_misses(&c, 0.5);
-            judge(
-                &mut verdicts,
-                format!("at {FAST_RATE_HZ} Hz {name} {}", mode.name()),
-                &c,
-                misses,
-            );
-        }
-    }
-    compare_with_known(&verdicts);
+    told_itself_with_a_gyro(&format!("at {FAST_RATE_HZ} Hz"), |s| Scenario {
+        control_rate_hz: FAST_RATE_HZ,
+        ..s
+    });
 }

@@ -80,9 +80,9 @@ impl ControllerConfig {
 }
 
 /// A derivation failure of the composite `default` that backstepping takes
-/// its gains from, by backstepping's own fields: the inputs it shares keep
-/// their names, and a loop that cannot be made robust is the vehicle's
-/// (backstepping has no bandwidths to lower).
+/// its gains from, by backstepping's own fields (its own were validated
+/// first, so what is left is a singular G or a loop that cannot be made
+/// robust: the vehicle's, as backstepping has no bandwidths to lower).
 fn backstepping_paths(e: Error) -> Error {
     let Error::InvalidArgument(violations) = e else {
         return e;
@@ -92,13 +92,6 @@ fn backstepping_paths(e: Error) -> Error {
             .into_iter()
             .map(|v| match v.field.as_str() {
                 "effectiveness.nominal" => FieldViolation::new("effectiveness", v.description),
-                "effectiveness.trim_airspeed" => {
-                    FieldViolation::new("trim_airspeed", v.description)
-                }
-                f if f.starts_with("effectiveness.nominal.") => FieldViolation::new(
-                    f.replacen("effectiveness.nominal.", "effectiveness.", 1),
-                    v.description,
-                ),
                 f if f.starts_with("bandwidths.") => FieldViolation::new(
                     "effectiveness",
                     format!(

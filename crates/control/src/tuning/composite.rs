@@ -112,9 +112,6 @@ fn check_requested_rules(cfg: &CompositeConfig) -> Vec<FieldViolation> {
             ));
         }
     }
-    if !(cfg.control_period.is_finite() && cfg.control_period > 0.0) {
-        return v;
-    }
     // The requested bandwidths are targets the derivation slows down to
     // the per-step limit; only their ratio is theirs to keep.
     v.extend(ratio_violations(

@@ -74,6 +74,20 @@ pub struct SessionSnapshot {
 
 impl SessionSnapshot {
     pub const VERSION: u32 = 1;
+
+    /// What GetSession would say of the session this snapshot holds.
+    pub fn summary(&self) -> SessionSummary {
+        SessionSummary {
+            id: self.id.clone(),
+            kind: self.controller.kind(),
+            preset: self.preset.clone(),
+            config: self.controller.config(),
+            step_count: self.step_count,
+            last_sequence: self.last.map_or(0, |r| r.sequence),
+            owner: self.owner.as_deref().map(Into::into),
+            state: self.state.clone(),
+        }
+    }
 }
 
 impl Session {

@@ -71,16 +71,9 @@ fn disagreements(
     last_response: Option<&proto::StepResponse>,
     decoded: &SessionSnapshot,
 ) -> Vec<FieldViolation> {
-    let actual = session_info(SessionSummary {
-        id: decoded.id.clone(),
-        kind: decoded.controller.kind(),
-        preset: decoded.preset.clone(),
-        config: decoded.controller.config(),
-        step_count: decoded.step_count,
-        last_sequence: decoded.last.as_ref().map_or(0, |r| r.sequence),
-        owner: decoded.owner.as_deref().map(Into::into),
-        state: decoded.state.clone(),
-    });
+    let summary = decoded.summary();
+    let held = summary.config.clone();
+    let actual = session_info(summary);
     let mut disagree = Vec::new();
     let mut check = |field: &str, stated: String, actual: String| {
         if stated != actual {
@@ -125,7 +118,6 @@ fn disagreements(
     // The stated configuration laid over the state's must change nothing: a
     // description written before a field existed leaves it out, and one
     // written before a field was retired may still set it; both agree.
-    let held = decoded.controller.config();
     let mut overlaid = held.clone();
     // (What today's contract refuses of it is not a disagreement.)
     let _ = overlay(&mut overlaid, info.config.as_ref());
